@@ -1,0 +1,73 @@
+"""The ``quadland`` command.
+
+Each sub-command lives in its own module of this package and exposes
+``register(app)``; :data:`COMMAND_MODULES` lists them. User errors
+(:class:`~quadland.errors.QuadlandError`) print one line and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+
+import typer
+from rich.console import Console
+
+from quadland.errors import QuadlandError
+
+#: Modules of this package that add commands to the app.
+COMMAND_MODULES = ("quadland.cli.bench", "quadland.cli.camera")
+
+console = Console()
+error_console = Console(stderr=True)
+
+
+def build_app() -> typer.Typer:
+    app = typer.Typer(
+        name="quadland",
+        help="Vision-based autonomous landing for small quadrotors.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+    )
+
+    @app.callback()
+    def _root(verbose: bool = typer.Option(False, "--verbose", "-v", help="Log details.")) -> None:
+        logging.basicConfig(
+            level=logging.INFO if verbose else logging.WARNING,
+            format="%(levelname)s %(name)s: %(message)s",
+        )
+
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).register(app)
+    return app
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    app = build_app()
+    try:
+        app(args=argv, standalone_mode=False)
+    except QuadlandError as error:
+        error_console.print(f"[bold red]error:[/] {error}", highlight=False, soft_wrap=True)
+        return 2
+    except KeyboardInterrupt:
+        error_console.print("[yellow]interrupted[/]")
+        return 130
+    except (typer.Exit, SystemExit) as stop:
+        return int(getattr(stop, "exit_code", getattr(stop, "code", 0)) or 0)
+    except Exception as error:  # click usage errors carry their own message
+        import click
+
+        if isinstance(error, click.ClickException):
+            error.show()
+            return error.exit_code
+        if isinstance(error, click.exceptions.Abort):
+            return 1
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

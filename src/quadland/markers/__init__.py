@@ -1,0 +1,1 @@
+"""Landmark designs and printable marker files."""

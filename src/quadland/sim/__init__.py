@@ -1,0 +1,1 @@
+"""The simulator: vehicle dynamics, sensors, rendered camera, scenarios."""

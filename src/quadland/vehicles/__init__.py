@@ -1,0 +1,1 @@
+"""Vehicle backends: one module per vehicle, all speaking quadland.messages."""

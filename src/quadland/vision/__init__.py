@@ -1,0 +1,1 @@
+"""Perception: landmark detection and pose, AprilTag, optical flow."""
