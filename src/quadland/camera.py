@@ -73,9 +73,10 @@ class CameraModel:
         if not np.all(np.isfinite(values)):
             raise ConfigError(f"camera '{self.name}': principal point or distortion is not finite")
         rotation = np.asarray(self.rotation_body_camera, dtype=float).reshape(3, 3)
-        if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) or np.linalg.det(
-            rotation
-        ) < 0:
+        if (
+            not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6)
+            or np.linalg.det(rotation) < 0
+        ):
             raise ConfigError(
                 f"camera '{self.name}': rotation_body_camera is not a rotation matrix"
             )
@@ -107,8 +108,9 @@ class CameraModel:
     def has_distortion(self) -> bool:
         return any(c != 0.0 for c in self.distortion)
 
-    def with_mount(self, rotation_body_camera: ArrayLike, translation_body_camera: ArrayLike
-                   ) -> CameraModel:
+    def with_mount(
+        self, rotation_body_camera: ArrayLike, translation_body_camera: ArrayLike
+    ) -> CameraModel:
         """A copy of this camera mounted differently on the body."""
         return replace(
             self,
@@ -192,7 +194,10 @@ class CameraModel:
         return np.isfinite(radius) & (radius < fold_distorted)
 
     def pixel_rays(self) -> FloatArray:
-        """Undistorted normalised coordinates of every pixel center, (H, W, 2); NaN outside the lens."""
+        """Undistorted normalised coordinates of every pixel center, (H, W, 2).
+
+        NaN outside the lens' valid disc.
+        """
         u, v = np.meshgrid(np.arange(self.width, dtype=float), np.arange(self.height, dtype=float))
         rays = self.undistort_points(np.column_stack([u.ravel(), v.ravel()]))
         return rays.reshape(self.height, self.width, 2)
@@ -215,8 +220,9 @@ def crazyflie_fx798t() -> CameraModel:
 
 def vrep_512() -> CameraModel:
     """The thesis' V-REP camera: 512×512, f = 305 px, no distortion, downward."""
-    return CameraModel(width=512, height=512, fx=305.0, fy=305.0, cx=255.5, cy=255.5,
-                       name="vrep_512")
+    return CameraModel(
+        width=512, height=512, fx=305.0, fy=305.0, cx=255.5, cy=255.5, name="vrep_512"
+    )
 
 
 CAMERA_PROFILES = {"crazyflie_fx798t": crazyflie_fx798t, "vrep_512": vrep_512}
@@ -250,7 +256,9 @@ def load_camera(path: str | Path) -> CameraModel:
         except yaml.YAMLError as error:
             line = getattr(getattr(error, "problem_mark", None), "line", None)
             where = f" at line {line + 1}" if line is not None else ""
-            raise ConfigError(f"camera file {path}: malformed YAML{where}; fix its syntax") from None
+            raise ConfigError(
+                f"camera file {path}: malformed YAML{where}; fix its syntax"
+            ) from None
         if not isinstance(document, dict):
             raise ConfigError(f"camera file {path}: expected a mapping of calibration keys")
         fields = document
@@ -264,7 +272,7 @@ def _read_opencv_storage(path: Path) -> dict[str, Any]:
         if not storage.isOpened():
             raise ConfigError(f"camera file {path}: OpenCV cannot parse it; check its syntax")
         fields: dict[str, Any] = {}
-        for key in storage.root().keys():
+        for key in storage.root():
             fields[key] = _storage_node_value(storage.getNode(key))
         return fields
     finally:
@@ -275,7 +283,7 @@ def _storage_node_value(node: cv2.FileNode) -> Any:
     if node.isMap():
         if node.getNode("data").isSeq() and not node.getNode("rows").empty():
             return {"data": node.mat().ravel().tolist()}
-        return {key: _storage_node_value(node.getNode(key)) for key in node.keys()}
+        return {key: _storage_node_value(node.getNode(key)) for key in node}
     if node.isSeq():
         return [_storage_node_value(node.at(i)) for i in range(node.size())]
     if node.isString():
@@ -301,12 +309,16 @@ def _camera_from_fields(fields: dict[str, Any], path: Path) -> CameraModel:
             values = []
         if len(values) < count:
             raise ConfigError(
-                f"camera file {path}: '{key}' needs {count} numbers in its 'data', found {len(values)}"
+                f"camera file {path}: '{key}' needs {count} numbers in its 'data', "
+                f"found {len(values)}"
             )
         return values
 
-    size_keys = [("image_width", "image_height"), ("Camera.width", "Camera.height"),
-                 ("width", "height")]
+    size_keys = [
+        ("image_width", "image_height"),
+        ("Camera.width", "Camera.height"),
+        ("width", "height"),
+    ]
     size = next(((number(w), number(h)) for w, h in size_keys if w in fields and h in fields), None)
     if size is None:
         raise ConfigError(
@@ -317,12 +329,15 @@ def _camera_from_fields(fields: dict[str, Any], path: Path) -> CameraModel:
         k = matrix_data("camera_matrix", 9)
         fx, cx, fy, cy = k[0], k[2], k[4], k[5]
         coefficients = (
-            matrix_data("distortion_coefficients", 4) if "distortion_coefficients" in fields
+            matrix_data("distortion_coefficients", 4)
+            if "distortion_coefficients" in fields
             else [0.0] * 5
         )
     elif "Camera.fx" in fields:
         fx, fy, cx, cy = (number(f"Camera.{k}") for k in ("fx", "fy", "cx", "cy"))
-        coefficients = [float(fields.get(f"Camera.{k}", 0.0)) for k in ("k1", "k2", "p1", "p2", "k3")]
+        coefficients = [
+            float(fields.get(f"Camera.{k}", 0.0)) for k in ("k1", "k2", "p1", "p2", "k3")
+        ]
     else:
         raise ConfigError(
             f"camera file {path}: no intrinsics; expected 'camera_matrix' (ROS/OpenCV) "

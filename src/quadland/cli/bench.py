@@ -58,9 +58,13 @@ def register(app: typer.Typer) -> None:
         from quadland.cli import console
 
         runner = get_suite(suite)
-        columns = (TextColumn("[progress.description]{task.description}"), BarColumn(),
-                   TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
-                   TimeRemainingColumn())
+        columns = (
+            TextColumn("[progress.description]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total}"),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+        )
         with Progress(*columns, console=console, transient=True) as bar:
             task = bar.add_task(f"bench {suite}", total=None)
 

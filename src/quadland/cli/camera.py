@@ -14,7 +14,8 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def camera(
         source: str = typer.Argument(
-            "crazyflie_fx798t", help=f"A calibration file or a profile: {', '.join(CAMERA_PROFILES)}."
+            "crazyflie_fx798t",
+            help=f"A calibration file or a profile: {', '.join(CAMERA_PROFILES)}.",
         ),
         out: Path | None = typer.Option(None, "--out", help="Write it as ROS camera_info YAML."),
     ) -> None:
