@@ -248,7 +248,7 @@ def load_camera(path: str | Path) -> CameraModel:
             f"or one of the profiles {sorted(CAMERA_PROFILES)}"
         )
     text = path.read_text(encoding="utf-8", errors="replace")
-    if text.lstrip().startswith("%YAML:"):
+    if text.lstrip().startswith("%YAML:") or "!!opencv-matrix" in text:
         fields = _read_opencv_storage(path)
     else:
         try:
@@ -262,7 +262,12 @@ def load_camera(path: str | Path) -> CameraModel:
         if not isinstance(document, dict):
             raise ConfigError(f"camera file {path}: expected a mapping of calibration keys")
         fields = document
-    return _camera_from_fields(fields, path)
+    try:
+        return _camera_from_fields(fields, path)
+    except ConfigError as error:
+        if str(path) in str(error):
+            raise
+        raise ConfigError(f"camera file {path}: {error}") from None
 
 
 def _read_opencv_storage(path: Path) -> dict[str, Any]:
@@ -272,7 +277,7 @@ def _read_opencv_storage(path: Path) -> dict[str, Any]:
         if not storage.isOpened():
             raise ConfigError(f"camera file {path}: OpenCV cannot parse it; check its syntax")
         fields: dict[str, Any] = {}
-        for key in storage.root():
+        for key in storage.root().keys():  # noqa: SIM118 (a FileNode is not iterable)
             fields[key] = _storage_node_value(storage.getNode(key))
         return fields
     finally:
@@ -283,7 +288,7 @@ def _storage_node_value(node: cv2.FileNode) -> Any:
     if node.isMap():
         if node.getNode("data").isSeq() and not node.getNode("rows").empty():
             return {"data": node.mat().ravel().tolist()}
-        return {key: _storage_node_value(node.getNode(key)) for key in node}
+        return {key: _storage_node_value(node.getNode(key)) for key in node.keys()}  # noqa: SIM118
     if node.isSeq():
         return [_storage_node_value(node.at(i)) for i in range(node.size())]
     if node.isString():
