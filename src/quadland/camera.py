@@ -38,6 +38,8 @@ logger = logging.getLogger(__name__)
 #: Iterative undistortion: OpenCV's default 5 iterations leave pixel-level
 #: errors near the rim of strong lenses; this converges to ~1e-10.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+#: An undistorted point must re-project this close to its pixel to count as a ray.
+_REPROJECTION_TOLERANCE_PX = 1e-3
 
 
 @dataclass(frozen=True)
@@ -172,8 +174,9 @@ class CameraModel:
     def undistort_points(self, pixels: ArrayLike) -> FloatArray:
         """Undistorted normalised coordinates (N, 2) of distorted pixels (N, 2).
 
-        Pixels whose ray lies beyond the lens' fold radius give NaN: the lens
-        images nothing there one-to-one, so no direction can be trusted.
+        Pixels with no valid ray give NaN: those whose undistortion lands at or
+        beyond the lens' fold radius, or does not re-project onto the pixel
+        (beyond the fold the iteration cannot converge to a true ray).
         """
         uv = np.asarray(pixels, dtype=float).reshape(-1, 2)
         if uv.shape[0] == 0:
@@ -183,15 +186,17 @@ class CameraModel:
         normalized = cv2.undistortPoints(
             uv.reshape(-1, 1, 2), self.matrix, self.dist_coeffs, criteria=_UNDISTORT_CRITERIA
         ).reshape(-1, 2)
-        normalized[~self.valid_pixels(uv)] = np.nan
+        reprojected = self.normalized_to_pixels(self.distort_normalized(normalized))
+        fold, _ = self.fold_radius
+        invalid = (np.hypot(normalized[:, 0], normalized[:, 1]) >= fold) | ~(
+            np.abs(reprojected - uv).max(axis=1) < _REPROJECTION_TOLERANCE_PX
+        )
+        normalized[invalid] = np.nan
         return normalized
 
     def valid_pixels(self, pixels: ArrayLike) -> NDArray[np.bool_]:
         """True for pixels inside the lens' valid (un-folded) disc."""
-        uv = np.asarray(pixels, dtype=float).reshape(-1, 2)
-        _, fold_distorted = self.fold_radius
-        radius = np.hypot((uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy)
-        return np.isfinite(radius) & (radius < fold_distorted)
+        return np.isfinite(self.undistort_points(pixels)[:, 0])
 
     def pixel_rays(self) -> FloatArray:
         """Undistorted normalised coordinates of every pixel center, (H, W, 2).
