@@ -1,0 +1,92 @@
+"""Printable marker files at true scale, with a YAML sidecar.
+
+``write_marker`` writes a PNG (whose full extent is the marker's outer size,
+with the resolution in its pHYs chunk) or a PDF whose page is exactly the
+marker's size, and beside it ``<file>.yaml`` stating the design, the outer
+size in metres and the pixels per metre, so another program can place the
+marker in a world without guessing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quadland.errors import QuadlandError
+from quadland.markers import (
+    APRILTAG_BLACK_CELLS,
+    APRILTAG_FAMILY,
+    APRILTAG_TOTAL_CELLS,
+    marker_image,
+    parse_design,
+)
+
+METRES_PER_INCH = 0.0254
+#: Largest image side written, px (a 2 m marker at 300 dpi is 23 622 px).
+MAX_PIXELS = 30000
+
+
+def sidecar_path(path: str | Path) -> Path:
+    """The YAML file that describes a marker file: ``marker.png`` → ``marker.yaml``."""
+    return Path(path).with_suffix(".yaml")
+
+
+def marker_metadata(design: str, size_m: float, pixels: int) -> dict[str, Any]:
+    """The sidecar mapping: design, outer size (m), pixels and pixels per metre."""
+    spec = parse_design(design)
+    data: dict[str, Any] = {
+        "design": design,
+        "size_m": float(size_m),
+        "pixels": int(pixels),
+        "pixels_per_metre": pixels / size_m,
+        "frame": "origin at the image center, x toward the right edge, y toward the top edge",
+    }
+    if spec.name == "apriltag":
+        data["tag_family"] = APRILTAG_FAMILY
+        data["tag_id"] = spec.tag_id
+        data["tag_black_size_m"] = size_m * APRILTAG_BLACK_CELLS / APRILTAG_TOTAL_CELLS
+    return data
+
+
+def write_marker(design: str, size_m: float, out: str | Path, dpi: float = 300.0) -> Path:
+    """Write a printable marker (PNG or PDF by suffix) and its YAML sidecar; returns the file."""
+    out = Path(out)
+    parse_design(design)
+    if not size_m > 0:
+        raise QuadlandError(f"marker size must be positive (metres), got {size_m}")
+    if not dpi > 0:
+        raise QuadlandError(f"dpi must be positive, got {dpi}")
+    suffix = out.suffix.lower()
+    if suffix not in (".png", ".pdf"):
+        raise QuadlandError(f"output {out}: give a .png or .pdf file name")
+    pixels = round(size_m / METRES_PER_INCH * dpi)
+    if not 8 <= pixels <= MAX_PIXELS:
+        raise QuadlandError(
+            f"a {size_m} m marker at {dpi} dpi is {pixels} px; choose a size and dpi giving "
+            f"8–{MAX_PIXELS} px"
+        )
+    image = marker_image(design, pixels)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # matplotlib writes the resolution into the file, so a printer keeps the true scale.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    true_dpi = pixels * METRES_PER_INCH / size_m
+    if suffix == ".png":
+        plt.imsave(out, image, cmap="gray", vmin=0, vmax=255, dpi=true_dpi)
+    else:
+        side_inch = size_m / METRES_PER_INCH
+        figure = plt.figure(figsize=(side_inch, side_inch), dpi=true_dpi)
+        axes = figure.add_axes((0.0, 0.0, 1.0, 1.0))
+        axes.set_axis_off()
+        axes.imshow(image, cmap="gray", vmin=0, vmax=255, interpolation="nearest")
+        figure.savefig(out, dpi=true_dpi)
+        plt.close(figure)
+    sidecar_path(out).write_text(
+        yaml.safe_dump(marker_metadata(design, size_m, pixels), sort_keys=False), encoding="utf-8"
+    )
+    return out
