@@ -1,0 +1,69 @@
+"""``quadland sim``: run a scenario and write a recording."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+DEFAULT_SCENARIO = "hover"
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def sim(
+        scenario: str = typer.Argument(
+            DEFAULT_SCENARIO, help="A scenario YAML file or a shipped scenario name."
+        ),
+        out: Path | None = typer.Option(
+            None, "--out", "-o", help="Recording folder (default: recordings/<scenario name>)."
+        ),
+        seed: int | None = typer.Option(None, help="Override the scenario's seed."),
+        duration: float | None = typer.Option(None, help="Override the duration, s."),
+    ) -> None:
+        """Simulate a scenario; write images, sensor streams and ground truth."""
+        from quadland.cli import console
+        from quadland.config import model_from_data
+        from quadland.errors import ConfigError
+        from quadland.sim.recording import RecordingWriter
+        from quadland.sim.scenarios import Scenario, load_scenario
+        from quadland.sim.simulator import Simulator
+
+        loaded, base_dir = load_scenario(scenario)
+        overrides = {
+            k: v for k, v in (("seed", seed), ("duration_s", duration)) if v is not None
+        }
+        if overrides:
+            data = {**loaded.model_dump(mode="json", exclude_unset=True), **overrides}
+            loaded = model_from_data(data, Scenario, f"scenario {scenario}")
+        folder = out if out is not None else Path("recordings") / loaded.name
+        if folder.exists() and not folder.is_dir():
+            raise ConfigError(f"--out {folder}: exists and is not a folder; choose another path")
+        simulator = Simulator(loaded, base_dir)
+        meta = {"scenario_name": loaded.name, "seed": loaded.seed,
+                "duration_s": loaded.duration_s, "scenario": loaded.model_dump(mode="json")}
+        columns = (TextColumn("[progress.description]{task.description}"), BarColumn(),
+                   TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
+                   TimeRemainingColumn())
+        with RecordingWriter(folder, simulator.camera, meta) as writer, Progress(
+            *columns, console=console, transient=True
+        ) as bar:
+            task = bar.add_task(f"sim {loaded.name}", total=1)
+            summary = simulator.run(
+                writer, progress=lambda done, total: bar.update(task, completed=done, total=total)
+            )
+        table = Table(title=f"quadland sim {loaded.name} (seed {loaded.seed})")
+        table.add_column("")
+        table.add_column("", justify="right")
+        for key, value in (
+            ("simulated time (s)", f"{summary.sim_time_s:.2f}"),
+            ("wall time (s)", f"{summary.wall_time_s:.2f}"),
+            ("real-time factor (with recording)", f"{summary.realtime_factor:.1f}"),
+            ("IMU samples", str(summary.imu_samples)),
+            ("frames exposed / dropped", f"{summary.frames_exposed} / {summary.frames_dropped}"),
+            ("recording", str(folder)),
+        ):
+            table.add_row(key, value)
+        console.print(table)

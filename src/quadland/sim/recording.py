@@ -1,0 +1,212 @@
+"""Recordings: images, sensor streams and ground truth, in a documented folder.
+
+Layout of a recording folder (all times in seconds on the run's clock, SI
+units, frames as in ``quadland.geometry``)::
+
+    meta.yaml          scenario name, seed, duration, quadland version, the
+                       scenario itself, and this layout's version
+    camera.yaml        the camera as ROS camera_info YAML (with its mounting)
+    frames.csv         one row per exposed frame:
+                         t            mid-exposure time
+                         t_delivered  when the frame reached the consumer
+                         image        PNG path relative to the recording
+                                      (empty when the frame was dropped)
+                         roll,pitch,yaw  autopilot attitude at t (rad, ENU, R=Rz·Ry·Rx)
+                         gx,gy,gz     gyro averaged over the previous frame
+                                      interval (rad/s, body FLU)
+                         height       true height of the camera above z=0 (m)
+                         x,y,z,true_roll,true_pitch,true_yaw
+                                      true body pose at t
+    frames/NNNNNN.png  8-bit grayscale images
+    imu.csv            t,gx,gy,gz,ax,ay,az (rad/s; specific force m/s², body FLU)
+    attitude.csv       t,roll,pitch,yaw (rad) as the autopilot reports it
+    range.csv          t,distance (m; NaN out of range), only with a range sensor
+    commands.csv       t,roll,pitch,yaw_rate,thrust (rad, rad/s, N)
+    ground_truth.csv   t,x,y,z,vx,vy,vz,ax,ay,az,qx,qy,qz,qw,wx,wy,wz,on_ground
+                       (world ENU; quaternion of R_WB in scipy's x,y,z,w
+                       order; angular velocity in body FLU)
+
+``frames.csv`` doubles as the FRAMES.csv input of ``quadland detect`` and
+``quadland flow``, so a recording can be fed straight to them.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import cv2
+import numpy as np
+import yaml
+from scipy.spatial.transform import Rotation
+
+from quadland import __version__
+from quadland.camera import CameraModel, load_camera, save_camera
+from quadland.errors import InputDataError
+from quadland.geometry import FloatArray, matrix_to_euler
+from quadland.messages import Attitude, AttitudeThrustCommand, GroundTruth, ImuSample, RangeSample
+
+LAYOUT_VERSION = 1
+
+FRAME_COLUMNS = (
+    "t", "t_delivered", "image", "roll", "pitch", "yaw", "gx", "gy", "gz", "height",
+    "x", "y", "z", "true_roll", "true_pitch", "true_yaw",
+)  # fmt: skip
+IMU_COLUMNS = ("t", "gx", "gy", "gz", "ax", "ay", "az")
+ATTITUDE_COLUMNS = ("t", "roll", "pitch", "yaw")
+RANGE_COLUMNS = ("t", "distance")
+COMMAND_COLUMNS = ("t", "roll", "pitch", "yaw_rate", "thrust")
+TRUTH_COLUMNS = (
+    "t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az",
+    "qx", "qy", "qz", "qw", "wx", "wy", "wz", "on_ground",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """What the recorder needs of one exposed frame besides the image."""
+
+    t: float
+    t_delivered: float
+    attitude: Attitude
+    mean_gyro: FloatArray
+    camera_height: float
+    truth: GroundTruth
+
+
+def truth_row(truth: GroundTruth) -> list[float]:
+    quat = Rotation.from_matrix(truth.rotation).as_quat()
+    return [
+        truth.t, *truth.position, *truth.velocity, *truth.acceleration, *quat,
+        *truth.angular_velocity, float(truth.on_ground),
+    ]  # fmt: skip
+
+
+class RecordingWriter:
+    """Writes a recording folder as a simulation runs (a simulation sink)."""
+
+    def __init__(self, folder: str | Path, camera: CameraModel, meta: dict[str, Any]) -> None:
+        self.folder = Path(folder)
+        try:
+            (self.folder / "frames").mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise InputDataError(
+                f"recording folder {self.folder}: cannot create it ({error.strerror})"
+            ) from None
+        save_camera(camera, self.folder / "camera.yaml")
+        meta = {"layout_version": LAYOUT_VERSION, "quadland_version": __version__, **meta}
+        (self.folder / "meta.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+        self._files: dict[str, TextIO] = {}
+        self._writers: dict[str, Any] = {}
+        self._frame_index = 0
+        for name, columns in (
+            ("frames", FRAME_COLUMNS), ("imu", IMU_COLUMNS), ("attitude", ATTITUDE_COLUMNS),
+            ("commands", COMMAND_COLUMNS), ("ground_truth", TRUTH_COLUMNS),
+        ):  # fmt: skip
+            self._open(name, columns)
+
+    def _open(self, name: str, columns: tuple[str, ...]) -> None:
+        handle = (self.folder / f"{name}.csv").open("w", newline="")
+        writer = csv.writer(handle)
+        writer.writerow(columns)
+        self._files[name], self._writers[name] = handle, writer
+
+    # ----------------------------------------------------------- sink methods
+    def on_imu(self, sample: ImuSample, attitude: Attitude) -> None:
+        self._writers["imu"].writerow([sample.t, *sample.gyro, *sample.accel])
+        row = [attitude.t, attitude.roll, attitude.pitch, attitude.yaw]
+        self._writers["attitude"].writerow(row)
+
+    def on_range(self, sample: RangeSample) -> None:
+        if "range" not in self._writers:
+            self._open("range", RANGE_COLUMNS)
+        self._writers["range"].writerow([sample.t, sample.distance])
+
+    def on_command(self, command: AttitudeThrustCommand) -> None:
+        self._writers["commands"].writerow(
+            [command.t, command.roll, command.pitch, command.yaw_rate, command.thrust]
+        )
+
+    def on_truth(self, truth: GroundTruth) -> None:
+        self._writers["ground_truth"].writerow(truth_row(truth))
+
+    def on_frame(self, image: np.ndarray | None, record: FrameRecord) -> None:
+        """Write a frame (``image`` None when it was dropped)."""
+        relative = ""
+        if image is not None:
+            relative = f"frames/{self._frame_index:06d}.png"
+            cv2.imwrite(str(self.folder / relative), image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        self._frame_index += 1
+        roll, pitch, yaw = matrix_to_euler(record.truth.rotation)
+        attitude = record.attitude
+        self._writers["frames"].writerow(
+            [
+                record.t, record.t_delivered, relative, attitude.roll, attitude.pitch,
+                attitude.yaw, *record.mean_gyro, record.camera_height,
+                *record.truth.position, roll, pitch, yaw,
+            ]
+        )
+
+    def close(self) -> None:
+        for handle in self._files.values():
+            handle.close()
+        self._files.clear()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recording read back: the camera, metadata, and each stream as columns."""
+
+    folder: Path
+    camera: CameraModel
+    meta: dict[str, Any]
+    streams: dict[str, dict[str, np.ndarray]]
+
+    def image(self, index: int) -> np.ndarray:
+        """The image of frame ``index`` (uint8 grayscale)."""
+        name = self.streams["frames"]["image"][index]
+        if not name:
+            raise InputDataError(f"recording {self.folder}: frame {index} was dropped")
+        image = cv2.imread(str(self.folder / name), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise InputDataError(f"recording {self.folder}: cannot read {name}")
+        return image
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    text = path.read_text()
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None:
+        raise InputDataError(f"{path}: empty file; the recording is incomplete")
+    rows = list(reader)
+    columns: dict[str, np.ndarray] = {}
+    for index, name in enumerate(header):
+        values = [row[index] for row in rows]
+        try:
+            columns[name] = np.array([float(v) for v in values], dtype=float)
+        except ValueError:
+            columns[name] = np.array(values, dtype=object)
+    return columns
+
+
+def read_recording(folder: str | Path) -> Recording:
+    """Read a recording folder written by :class:`RecordingWriter`."""
+    folder = Path(folder)
+    if not (folder / "meta.yaml").is_file():
+        raise InputDataError(
+            f"{folder}: not a quadland recording (no meta.yaml); give a folder "
+            "written by `quadland sim`"
+        )
+    meta = yaml.safe_load((folder / "meta.yaml").read_text()) or {}
+    streams = {path.stem: _read_csv(path) for path in sorted(folder.glob("*.csv"))}
+    return Recording(folder, load_camera(folder / "camera.yaml"), meta, streams)

@@ -1,0 +1,195 @@
+"""Scenarios: a YAML file that describes one simulated run.
+
+A scenario names a world (ground texture, markers, an optional moving
+platform), the vehicle, the sensors (IMU, downward camera), the wind and
+what drives the vehicle (the ``source``):
+
+* ``kinematic``: a trajectory moves the body directly, with no dynamics,
+  for the perception benchmarks (``table4`` is the thesis' Table 4 run);
+* ``commands``: timed attitude + thrust set-points, held until the next one;
+* ``setpoints``: timed position/yaw set-points flown by the position
+  controller of :mod:`quadland.control` on ground-truth feedback.
+
+Scenario files shipped with the package are found by name (``hover``,
+``table4``); see :func:`shipped_scenarios`.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from quadland.camera import CameraModel, camera_from_profile_or_file
+from quadland.config import StrictModel, load_yaml_model
+from quadland.errors import ConfigError
+from quadland.sim.dynamics import VehicleConfig
+from quadland.sim.imu import ImuConfig
+from quadland.sim.render import RenderConfig
+from quadland.sim.trajectories import KinematicTrajectory, StaticPose, Table4Trajectory
+from quadland.sim.wind import WindConfig
+from quadland.sim.world import WorldConfig
+
+Vector3 = tuple[float, float, float]
+
+
+class CameraSensorConfig(StrictModel):
+    """The downward camera: which lens, how often, how late, how reliable."""
+
+    camera: str = Field(
+        "crazyflie_fx798t",
+        description="A camera profile name or a calibration file (relative to the scenario).",
+    )
+    enabled: bool = True
+    rate_hz: float = Field(30.0, gt=0, le=1000, description="Frame rate, Hz.")
+    latency_s: float = Field(0.0, ge=0, le=5, description="Exposure end to delivery, s.")
+    drop_probability: float = Field(0.0, ge=0, lt=1, description="Chance a frame is lost.")
+    render: RenderConfig = Field(default_factory=RenderConfig)
+
+
+class SensorsConfig(StrictModel):
+    imu: ImuConfig = Field(default_factory=ImuConfig)
+    camera: CameraSensorConfig = Field(default_factory=CameraSensorConfig)
+
+
+class InitialState(StrictModel):
+    position_m: Vector3 = (0.0, 0.0, 0.0)
+    yaw_rad: float = 0.0
+
+
+class KinematicSource(StrictModel):
+    """Move the body along a trajectory, no dynamics (the camera is driven directly)."""
+
+    kind: Literal["kinematic"]
+    trajectory: Literal["table4", "static"] = "table4"
+    period_s: float = Field(10.0, gt=0, description="table4: period of the motion, s.")
+    mean_height_m: float = Field(1.2, gt=0, description="table4: mean height, m.")
+    height_amplitude_m: float = Field(1.0, ge=0, description="table4: height swing, m.")
+    tilt_rad: float = Field(0.349066, ge=0, lt=1.5, description="table4: roll/pitch swing.")
+    position_m: Vector3 = Field((0.0, 0.0, 1.0), description="static: body position, m.")
+    attitude_rad: Vector3 = Field((0.0, 0.0, 0.0), description="static: roll, pitch, yaw.")
+
+    @model_validator(mode="after")
+    def _stays_above_ground(self) -> KinematicSource:
+        lowest = (
+            self.mean_height_m - self.height_amplitude_m
+            if self.trajectory == "table4"
+            else self.position_m[2]
+        )
+        if lowest <= 0:
+            raise ValueError(f"the trajectory reaches height {lowest:.3g} m; keep it above 0")
+        return self
+
+    def build(self, duration: float) -> KinematicTrajectory:
+        if self.trajectory == "table4":
+            return Table4Trajectory(
+                period=self.period_s,
+                mean_height=self.mean_height_m,
+                height_amplitude=self.height_amplitude_m,
+                tilt=self.tilt_rad,
+                duration=duration,
+            )
+        roll, pitch, yaw = self.attitude_rad
+        return StaticPose(self.position_m, roll, pitch, yaw, duration)
+
+
+class TimedCommand(StrictModel):
+    """An attitude + thrust set-point from time ``t_s`` on (§4.2 interface)."""
+
+    t_s: float = Field(ge=0)
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rate_radps: float = 0.0
+    thrust_n: float | None = Field(None, ge=0, description="Collective thrust, N.")
+    thrust_hover_fraction: float | None = Field(
+        None, ge=0, description="Thrust as a fraction of the vehicle's hover thrust m·g."
+    )
+
+    @model_validator(mode="after")
+    def _one_thrust(self) -> TimedCommand:
+        if (self.thrust_n is None) == (self.thrust_hover_fraction is None):
+            raise ValueError("give exactly one of thrust_n or thrust_hover_fraction")
+        return self
+
+
+class CommandsSource(StrictModel):
+    kind: Literal["commands"]
+    commands: list[TimedCommand] = Field(min_length=1)
+
+
+class TimedSetpoint(StrictModel):
+    """A position (m, {W}) and yaw (rad) set-point from time ``t_s`` on."""
+
+    t_s: float = Field(ge=0)
+    position_m: Vector3
+    yaw_rad: float = 0.0
+
+
+class SetpointsSource(StrictModel):
+    kind: Literal["setpoints"]
+    setpoints: list[TimedSetpoint] = Field(min_length=1)
+    control_rate_hz: float = Field(100.0, gt=0, le=1000)
+
+
+Source = Annotated[KinematicSource | CommandsSource | SetpointsSource, Field(discriminator="kind")]
+
+
+class Scenario(StrictModel):
+    """One simulated run."""
+
+    name: str = "scenario"
+    description: str = ""
+    duration_s: float = Field(20.0, gt=0, le=3600)
+    seed: int = Field(0, ge=0)
+    physics_rate_hz: float = Field(500.0, gt=0, le=20000)
+    world: WorldConfig = Field(default_factory=WorldConfig)
+    vehicle: VehicleConfig = Field(default_factory=VehicleConfig)
+    initial: InitialState = Field(default_factory=InitialState)
+    sensors: SensorsConfig = Field(default_factory=SensorsConfig)
+    wind: WindConfig = Field(default_factory=WindConfig)
+    source: Source
+
+    @model_validator(mode="after")
+    def _imu_divides_physics(self) -> Scenario:
+        ratio = self.physics_rate_hz / self.sensors.imu.rate_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"physics_rate_hz ({self.physics_rate_hz:g}) must be a whole multiple of "
+                f"sensors.imu.rate_hz ({self.sensors.imu.rate_hz:g})"
+            )
+        return self
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Scenario files shipped with quadland, by name."""
+    folder = resources.files("quadland") / "data" / "scenarios"
+    return {Path(str(p)).stem: Path(str(p)) for p in folder.iterdir() if str(p).endswith(".yaml")}
+
+
+def resolve_scenario_path(spec: str | Path) -> Path:
+    """A scenario file from a path or the name of a shipped scenario."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    shipped = shipped_scenarios()
+    if str(spec) in shipped:
+        return shipped[str(spec)]
+    raise ConfigError(
+        f"scenario {spec}: no such file or shipped scenario; give a YAML path or one of "
+        f"{', '.join(sorted(shipped))}"
+    )
+
+
+def load_scenario(spec: str | Path) -> tuple[Scenario, Path]:
+    """Read and validate a scenario; returns it with the folder its paths are relative to."""
+    path = resolve_scenario_path(spec)
+    return load_yaml_model(path, Scenario), path.parent
+
+
+def scenario_camera(scenario: Scenario, base_dir: Path) -> CameraModel:
+    """The camera a scenario names (profile, or a file relative to the scenario)."""
+    spec = scenario.sensors.camera.camera
+    candidate = base_dir / spec
+    return camera_from_profile_or_file(candidate if candidate.is_file() else spec)

@@ -1,0 +1,299 @@
+"""Step a scenario: vehicle, IMU, camera frames and ground truth on one clock.
+
+The simulator advances at ``physics_rate_hz``. Every step it records ground
+truth; every ``physics/imu`` steps it samples the IMU (and the range sensor
+at its own rate); a camera frame is exposed over ``exposure_s`` starting at
+each multiple of the frame period, rendered from the poses inside its
+exposure (motion blur), time-stamped at its middle physics sample and delivered
+``latency_s`` after the exposure ends (or dropped). Everything it produces
+goes to a :class:`SimulationSink` (a recorder, a pipeline, a test).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from quadland.camera import CameraModel
+from quadland.geometry import FloatArray, camera_pose_in_world, euler_to_matrix
+from quadland.messages import (
+    Attitude,
+    AttitudeThrustCommand,
+    GroundTruth,
+    ImuSample,
+    RangeSample,
+)
+from quadland.sim.dynamics import Quadrotor
+from quadland.sim.imu import Imu
+from quadland.sim.recording import FrameRecord
+from quadland.sim.render import Renderer
+from quadland.sim.scenarios import (
+    CommandsSource,
+    KinematicSource,
+    Scenario,
+    SetpointsSource,
+    scenario_camera,
+)
+from quadland.sim.trajectories import (
+    KinematicTrajectory,
+    angular_velocity_body,
+    linear_acceleration,
+    linear_velocity,
+)
+from quadland.sim.wind import Wind
+from quadland.sim.world import World
+
+GRAVITY = 9.81
+
+ProgressCallback = Callable[[int, int], None]
+
+
+class SimulationSink(Protocol):
+    """Receives everything a simulation produces, in time order."""
+
+    def on_truth(self, truth: GroundTruth) -> None: ...
+    def on_imu(self, sample: ImuSample, attitude: Attitude) -> None: ...
+    def on_range(self, sample: RangeSample) -> None: ...
+    def on_command(self, command: AttitudeThrustCommand) -> None: ...
+    def on_frame(self, image: np.ndarray | None, record: FrameRecord) -> None: ...
+
+
+class Pilot(Protocol):
+    """Whatever decides the §4.2 command from the true state."""
+
+    def command(self, truth: GroundTruth) -> AttitudeThrustCommand: ...
+
+
+class VehicleModel(Protocol):
+    def ground_truth(self, t: float) -> GroundTruth: ...
+    def specific_force_body(self, t: float) -> FloatArray: ...
+    def step(self, command: AttitudeThrustCommand | None, dt: float) -> None: ...
+
+
+@dataclass(frozen=True)
+class SimulationSummary:
+    """What one run did: counts and the wall time it took."""
+
+    sim_time_s: float
+    wall_time_s: float
+    steps: int
+    imu_samples: int
+    frames_exposed: int
+    frames_dropped: int
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+
+class KinematicVehicle:
+    """A body moved along a trajectory; truth comes from the trajectory's derivatives."""
+
+    def __init__(self, trajectory: KinematicTrajectory) -> None:
+        self.trajectory = trajectory
+
+    def ground_truth(self, t: float) -> GroundTruth:
+        position, rotation = self.trajectory.pose(t)
+        return GroundTruth(
+            t=t,
+            position=position,
+            velocity=linear_velocity(self.trajectory, t),
+            acceleration=linear_acceleration(self.trajectory, t),
+            rotation=rotation,
+            angular_velocity=angular_velocity_body(self.trajectory, t),
+        )
+
+    def specific_force_body(self, t: float) -> FloatArray:
+        truth = self.ground_truth(t)
+        return truth.rotation.T @ (truth.acceleration + np.array([0.0, 0.0, GRAVITY]))
+
+    def step(self, command: AttitudeThrustCommand | None, dt: float) -> None:
+        """Nothing to integrate: the pose is a function of time."""
+
+
+class DynamicVehicle:
+    """The rigid-body quadrotor of :mod:`quadland.sim.dynamics`."""
+
+    def __init__(self, quadrotor: Quadrotor) -> None:
+        self.quadrotor = quadrotor
+        self._time = 0.0
+
+    def ground_truth(self, t: float) -> GroundTruth:
+        return self.quadrotor.ground_truth(t)
+
+    def specific_force_body(self, t: float) -> FloatArray:
+        return self.quadrotor.specific_force_body()
+
+    def step(self, command: AttitudeThrustCommand | None, dt: float) -> None:
+        self.quadrotor.step(command, dt)
+
+
+class CommandSchedule:
+    """A pilot replaying timed attitude + thrust set-points (held until the next)."""
+
+    def __init__(self, source: CommandsSource, hover_thrust: float) -> None:
+        ordered = sorted(source.commands, key=lambda c: c.t_s)
+        self._times = [c.t_s for c in ordered]
+        self._commands = ordered
+        self._hover_thrust = hover_thrust
+
+    def command(self, truth: GroundTruth) -> AttitudeThrustCommand:
+        index = int(np.searchsorted(self._times, truth.t, side="right")) - 1
+        if index < 0:
+            return AttitudeThrustCommand(truth.t, 0.0, 0.0, 0.0, 0.0)
+        entry = self._commands[index]
+        thrust = (
+            entry.thrust_n
+            if entry.thrust_n is not None
+            else float(entry.thrust_hover_fraction or 0.0) * self._hover_thrust
+        )
+        return AttitudeThrustCommand(
+            truth.t, entry.roll_rad, entry.pitch_rad, entry.yaw_rate_radps, float(thrust)
+        )
+
+
+def build_pilot(scenario: Scenario, hover_thrust: float) -> Pilot | None:
+    """The command source of a scenario (None for a kinematic one)."""
+    source = scenario.source
+    if isinstance(source, CommandsSource):
+        return CommandSchedule(source, hover_thrust)
+    if isinstance(source, SetpointsSource):
+        from quadland.sim.pilots import SetpointPilot
+
+        return SetpointPilot(source, scenario.vehicle)
+    return None
+
+
+class Simulator:
+    """One scenario, ready to run."""
+
+    def __init__(self, scenario: Scenario, base_dir: Path | str = ".") -> None:
+        base_dir = Path(base_dir)
+        self.scenario = scenario
+        seeds = np.random.SeedSequence(scenario.seed).spawn(4)
+        imu_rng, wind_rng, drop_rng, render_seed = (np.random.default_rng(s) for s in seeds)
+        self.camera: CameraModel = scenario_camera(scenario, base_dir)
+        self.world = World.from_config(scenario.world, base_dir)
+        camera_config = scenario.sensors.camera
+        self.renderer = (
+            Renderer(self.camera, self.world, camera_config.render,
+                     seed=int(render_seed.integers(2**31)))
+            if camera_config.enabled else None
+        )  # fmt: skip
+        self.imu = Imu(scenario.sensors.imu, imu_rng)
+        self._drop_rng = drop_rng
+        if isinstance(scenario.source, KinematicSource):
+            self.vehicle: VehicleModel = KinematicVehicle(
+                scenario.source.build(scenario.duration_s)
+            )
+            self.pilot: Pilot | None = None
+        else:
+            wind = Wind(scenario.wind, wind_rng)
+            quadrotor = Quadrotor(
+                scenario.vehicle,
+                position=np.array(scenario.initial.position_m, dtype=float),
+                rotation=euler_to_matrix(0.0, 0.0, scenario.initial.yaw_rad),
+                wind=wind,
+            )
+            self.vehicle = DynamicVehicle(quadrotor)
+            self.pilot = build_pilot(scenario, quadrotor.hover_thrust)
+
+    def camera_pose(self, truth: GroundTruth) -> tuple[FloatArray, FloatArray]:
+        """(R_WC, p_WC) of the camera for a body state."""
+        return camera_pose_in_world(
+            truth.rotation, truth.position,
+            self.camera.rotation_body_camera, self.camera.translation_body_camera,
+        )  # fmt: skip
+
+    def run(
+        self, sink: SimulationSink | None = None, progress: ProgressCallback | None = None
+    ) -> SimulationSummary:
+        """Run the whole scenario, sending everything to ``sink``."""
+        scenario = self.scenario
+        dt = 1.0 / scenario.physics_rate_hz
+        steps = round(scenario.duration_s * scenario.physics_rate_hz)
+        imu_every = round(scenario.physics_rate_hz / scenario.sensors.imu.rate_hz)
+        camera_config = scenario.sensors.camera
+        frame_period = 1.0 / camera_config.rate_hz
+        exposure = min(camera_config.render.exposure_s, frame_period)
+        next_frame = 0
+        # Truth over the current exposure, for motion blur and the mid-exposure state.
+        exposure_truths: deque[GroundTruth] = deque(maxlen=int(exposure / dt) + 4)
+        gyro_sum, gyro_count = np.zeros(3), 0
+        command: AttitudeThrustCommand | None = None
+        control_period = (
+            1.0 / scenario.source.control_rate_hz
+            if isinstance(scenario.source, SetpointsSource) else dt
+        )  # fmt: skip
+        next_control = 0.0
+        imu_samples = frames = dropped = 0
+        attitude: Attitude | None = None
+        report_every = max(steps // 200, 1)
+        wall_start = time.perf_counter()
+        for step in range(steps + 1):
+            t = step * dt
+            truth = self.vehicle.ground_truth(t)
+            if sink is not None:
+                sink.on_truth(truth)
+            if self.pilot is not None and t >= next_control - 1e-12:
+                command = self.pilot.command(truth)
+                next_control += control_period
+                if sink is not None:
+                    sink.on_command(command)
+            if step % imu_every == 0:
+                sample = self.imu.sample(truth, self.vehicle.specific_force_body(t), t)
+                attitude = self.imu.attitude(truth, t)
+                gyro_sum += sample.gyro
+                gyro_count += 1
+                imu_samples += 1
+                if sink is not None:
+                    sink.on_imu(sample, attitude)
+                    range_sample = self.imu.range(truth, t)
+                    if range_sample is not None:
+                        sink.on_range(range_sample)
+            if self.renderer is not None:
+                exposure_truths.append(truth)
+                exposure_start = next_frame * frame_period
+                if t >= exposure_start + exposure - 1e-12 and attitude is not None:
+                    in_exposure = [s for s in exposure_truths if s.t >= exposure_start - 1e-12]
+                    # The frame's time is that of its middle physics sample, so the
+                    # recorded truth is exact for it.
+                    mid_truth = in_exposure[len(in_exposure) // 2]
+                    mid = mid_truth.t
+                    frames += 1
+                    is_dropped = bool(self._drop_rng.random() < camera_config.drop_probability)
+                    dropped += is_dropped
+                    image = None
+                    if not is_dropped:
+                        poses = [self.camera_pose(s) for s in in_exposure]
+                        image = self.renderer.render(poses, mid)
+                    if sink is not None:
+                        sink.on_frame(image, FrameRecord(
+                            t=mid,
+                            t_delivered=t + camera_config.latency_s,
+                            attitude=attitude,
+                            mean_gyro=gyro_sum / max(gyro_count, 1),
+                            camera_height=float(self.camera_pose(mid_truth)[1][2]),
+                            truth=mid_truth,
+                        ))  # fmt: skip
+                    gyro_sum, gyro_count = np.zeros(3), 0
+                    next_frame += 1
+            if step < steps:
+                self.vehicle.step(command, dt)
+            if progress is not None and (step % report_every == 0 or step == steps):
+                progress(step, steps)
+        return SimulationSummary(
+            sim_time_s=steps * dt,
+            wall_time_s=time.perf_counter() - wall_start,
+            steps=steps,
+            imu_samples=imu_samples,
+            frames_exposed=frames,
+            frames_dropped=dropped,
+        )
