@@ -204,6 +204,21 @@ class Simulator:
             )
             self.vehicle = DynamicVehicle(quadrotor)
             self.pilot = build_pilot(scenario, quadrotor.hover_thrust)
+        self._step = 0
+        self._command: AttitudeThrustCommand | None = None
+        source = scenario.source
+        self._control_period = (
+            1.0 / source.control_rate_hz if isinstance(source, SetpointsSource) else self.dt
+        )
+        self._next_control = 0.0
+        self._imu_every = round(scenario.physics_rate_hz / scenario.sensors.imu.rate_hz)
+        self._frame_period = 1.0 / camera_config.rate_hz
+        self._exposure = min(camera_config.render.exposure_s, self._frame_period)
+        self._next_frame = 0
+        self._exposure_truths: deque[GroundTruth] = deque(maxlen=int(self._exposure / self.dt) + 4)
+        self._gyro_sum, self._gyro_count = np.zeros(3), 0
+        self._attitude: Attitude | None = None
+        self.imu_samples = self.frames_exposed = self.frames_dropped = 0
 
     def camera_pose(self, truth: GroundTruth) -> tuple[FloatArray, FloatArray]:
         """(R_WC, p_WC) of the camera for a body state."""
@@ -212,88 +227,109 @@ class Simulator:
             self.camera.rotation_body_camera, self.camera.translation_body_camera,
         )  # fmt: skip
 
+    # ------------------------------------------------------------- stepping
+    @property
+    def dt(self) -> float:
+        """Physics step, s."""
+        return 1.0 / self.scenario.physics_rate_hz
+
+    @property
+    def total_steps(self) -> int:
+        return round(self.scenario.duration_s * self.scenario.physics_rate_hz)
+
+    @property
+    def time(self) -> float:
+        """Simulated time of the next step, s."""
+        return self._step * self.dt
+
+    @property
+    def finished(self) -> bool:
+        return self._step > self.total_steps
+
+    def set_command(self, command: AttitudeThrustCommand) -> None:
+        """Command the vehicle from outside (a pipeline); replaces the scenario's pilot."""
+        self.pilot = None
+        self._command = command
+
+    def step(self, sink: SimulationSink | None = None) -> GroundTruth:
+        """Advance one physics step, sending what it produces to ``sink``; returns the truth."""
+        t = self._step * self.dt
+        truth = self.vehicle.ground_truth(t)
+        if sink is not None:
+            sink.on_truth(truth)
+        if self.pilot is not None and t >= self._next_control - 1e-12:
+            self._command = self.pilot.command(truth)
+            self._next_control += self._control_period
+            if sink is not None:
+                sink.on_command(self._command)
+        if self._step % self._imu_every == 0:
+            self._sample_imu(truth, t, sink)
+        if self.renderer is not None:
+            self._expose(truth, t, sink)
+        if self._step < self.total_steps:
+            self.vehicle.step(self._command, self.dt)
+        self._step += 1
+        return truth
+
     def run(
         self, sink: SimulationSink | None = None, progress: ProgressCallback | None = None
     ) -> SimulationSummary:
-        """Run the whole scenario, sending everything to ``sink``."""
-        scenario = self.scenario
-        dt = 1.0 / scenario.physics_rate_hz
-        steps = round(scenario.duration_s * scenario.physics_rate_hz)
-        imu_every = round(scenario.physics_rate_hz / scenario.sensors.imu.rate_hz)
-        camera_config = scenario.sensors.camera
-        frame_period = 1.0 / camera_config.rate_hz
-        exposure = min(camera_config.render.exposure_s, frame_period)
-        next_frame = 0
-        # Truth over the current exposure, for motion blur and the mid-exposure state.
-        exposure_truths: deque[GroundTruth] = deque(maxlen=int(exposure / dt) + 4)
-        gyro_sum, gyro_count = np.zeros(3), 0
-        command: AttitudeThrustCommand | None = None
-        control_period = (
-            1.0 / scenario.source.control_rate_hz
-            if isinstance(scenario.source, SetpointsSource) else dt
-        )  # fmt: skip
-        next_control = 0.0
-        imu_samples = frames = dropped = 0
-        attitude: Attitude | None = None
-        report_every = max(steps // 200, 1)
+        """Run the (rest of the) scenario, sending everything to ``sink``."""
+        total = self.total_steps
+        report_every = max(total // 200, 1)
         wall_start = time.perf_counter()
-        for step in range(steps + 1):
-            t = step * dt
-            truth = self.vehicle.ground_truth(t)
-            if sink is not None:
-                sink.on_truth(truth)
-            if self.pilot is not None and t >= next_control - 1e-12:
-                command = self.pilot.command(truth)
-                next_control += control_period
-                if sink is not None:
-                    sink.on_command(command)
-            if step % imu_every == 0:
-                sample = self.imu.sample(truth, self.vehicle.specific_force_body(t), t)
-                attitude = self.imu.attitude(truth, t)
-                gyro_sum += sample.gyro
-                gyro_count += 1
-                imu_samples += 1
-                if sink is not None:
-                    sink.on_imu(sample, attitude)
-                    range_sample = self.imu.range(truth, t)
-                    if range_sample is not None:
-                        sink.on_range(range_sample)
-            if self.renderer is not None:
-                exposure_truths.append(truth)
-                exposure_start = next_frame * frame_period
-                if t >= exposure_start + exposure - 1e-12 and attitude is not None:
-                    in_exposure = [s for s in exposure_truths if s.t >= exposure_start - 1e-12]
-                    # The frame's time is that of its middle physics sample, so the
-                    # recorded truth is exact for it.
-                    mid_truth = in_exposure[len(in_exposure) // 2]
-                    mid = mid_truth.t
-                    frames += 1
-                    is_dropped = bool(self._drop_rng.random() < camera_config.drop_probability)
-                    dropped += is_dropped
-                    image = None
-                    if not is_dropped:
-                        poses = [self.camera_pose(s) for s in in_exposure]
-                        image = self.renderer.render(poses, mid)
-                    if sink is not None:
-                        sink.on_frame(image, FrameRecord(
-                            t=mid,
-                            t_delivered=t + camera_config.latency_s,
-                            attitude=attitude,
-                            mean_gyro=gyro_sum / max(gyro_count, 1),
-                            camera_height=float(self.camera_pose(mid_truth)[1][2]),
-                            truth=mid_truth,
-                        ))  # fmt: skip
-                    gyro_sum, gyro_count = np.zeros(3), 0
-                    next_frame += 1
-            if step < steps:
-                self.vehicle.step(command, dt)
-            if progress is not None and (step % report_every == 0 or step == steps):
-                progress(step, steps)
+        first = self._step
+        while not self.finished:
+            self.step(sink)
+            if progress is not None and (self._step % report_every == 0 or self.finished):
+                progress(min(self._step, total), total)
         return SimulationSummary(
-            sim_time_s=steps * dt,
+            sim_time_s=(self._step - 1 - first) * self.dt,
             wall_time_s=time.perf_counter() - wall_start,
-            steps=steps,
-            imu_samples=imu_samples,
-            frames_exposed=frames,
-            frames_dropped=dropped,
+            steps=self._step - first,
+            imu_samples=self.imu_samples,
+            frames_exposed=self.frames_exposed,
+            frames_dropped=self.frames_dropped,
         )
+
+    def _sample_imu(self, truth: GroundTruth, t: float, sink: SimulationSink | None) -> None:
+        sample = self.imu.sample(truth, self.vehicle.specific_force_body(t), t)
+        self._attitude = self.imu.attitude(truth, t)
+        self._gyro_sum += sample.gyro
+        self._gyro_count += 1
+        self.imu_samples += 1
+        if sink is not None:
+            sink.on_imu(sample, self._attitude)
+            range_sample = self.imu.range(truth, t)
+            if range_sample is not None:
+                sink.on_range(range_sample)
+
+    def _expose(self, truth: GroundTruth, t: float, sink: SimulationSink | None) -> None:
+        """Collect the truth over the current exposure; render the frame at its end."""
+        assert self.renderer is not None
+        camera_config = self.scenario.sensors.camera
+        self._exposure_truths.append(truth)
+        exposure_start = self._next_frame * self._frame_period
+        if t < exposure_start + self._exposure - 1e-12 or self._attitude is None:
+            return
+        in_exposure = [s for s in self._exposure_truths if s.t >= exposure_start - 1e-12]
+        # The frame's time is that of its middle physics sample, so the recorded
+        # truth is exact for it.
+        mid_truth = in_exposure[len(in_exposure) // 2]
+        self.frames_exposed += 1
+        dropped = bool(self._drop_rng.random() < camera_config.drop_probability)
+        self.frames_dropped += dropped
+        image = None
+        if not dropped:
+            image = self.renderer.render([self.camera_pose(s) for s in in_exposure], mid_truth.t)
+        if sink is not None:
+            sink.on_frame(image, FrameRecord(
+                t=mid_truth.t,
+                t_delivered=t + camera_config.latency_s,
+                attitude=self._attitude,
+                mean_gyro=self._gyro_sum / max(self._gyro_count, 1),
+                camera_height=float(self.camera_pose(mid_truth)[1][2]),
+                truth=mid_truth,
+            ))  # fmt: skip
+        self._gyro_sum, self._gyro_count = np.zeros(3), 0
+        self._next_frame += 1

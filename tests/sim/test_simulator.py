@@ -1,0 +1,124 @@
+"""The simulator loop: timing of every stream, ground truth beside sensors, seeds."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+from quadland.config import model_from_data
+from quadland.geometry import euler_to_matrix
+from quadland.messages import Attitude, AttitudeThrustCommand, GroundTruth, ImuSample, RangeSample
+from quadland.sim.recording import FrameRecord
+from quadland.sim.scenarios import Scenario
+from quadland.sim.simulator import Simulator
+from quadland.sim.trajectories import Table4Trajectory, angular_velocity_body
+
+
+class CollectingSink:
+    def __init__(self) -> None:
+        self.truths: list[GroundTruth] = []
+        self.imu: list[ImuSample] = []
+        self.attitudes: list[Attitude] = []
+        self.ranges: list[RangeSample] = []
+        self.commands: list[AttitudeThrustCommand] = []
+        self.frames: list[tuple[np.ndarray | None, FrameRecord]] = []
+
+    def on_truth(self, truth: GroundTruth) -> None:
+        self.truths.append(truth)
+
+    def on_imu(self, sample: ImuSample, attitude: Attitude) -> None:
+        self.imu.append(sample)
+        self.attitudes.append(attitude)
+
+    def on_range(self, sample: RangeSample) -> None:
+        self.ranges.append(sample)
+
+    def on_command(self, command: AttitudeThrustCommand) -> None:
+        self.commands.append(command)
+
+    def on_frame(self, image: np.ndarray | None, record: FrameRecord) -> None:
+        self.frames.append((image, record))
+
+
+def scenario(**overrides: object) -> Scenario:
+    data: dict[str, object] = {
+        "duration_s": 1.0,
+        "world": {"markers": [{"design": "proposed", "size_m": 0.2}]},
+        "source": {"kind": "kinematic", "trajectory": "table4"},
+    }
+    data.update(overrides)
+    return model_from_data(data, Scenario, "test scenario")
+
+
+def run(config: Scenario) -> CollectingSink:
+    sink = CollectingSink()
+    Simulator(config).run(sink)
+    return sink
+
+
+def test_streams_have_their_rates_and_exact_truth() -> None:
+    sink = run(scenario(sensors={"camera": {"rate_hz": 30, "latency_s": 0.05}}))
+    assert len(sink.truths) == 501  # 500 Hz physics over 1 s, both ends
+    assert len(sink.imu) == 501
+    assert len(sink.frames) == 30
+    trajectory = Table4Trajectory()
+    for image, record in sink.frames:
+        assert image is not None and image.shape == (480, 720) and image.dtype == np.uint8
+        # Time-stamped inside its exposure; delivered after it ends plus the latency.
+        period_index = round((record.t - 0.005) * 30)
+        assert record.t == pytest.approx(period_index / 30 + 0.005, abs=1.1e-3)
+        assert record.t_delivered - record.t == pytest.approx(0.005 + 0.05, abs=1.1e-3)
+        position, rotation = trajectory.pose(record.t)
+        np.testing.assert_allclose(record.truth.position, position, atol=1e-12)
+        np.testing.assert_allclose(record.truth.rotation, rotation, atol=1e-12)
+        assert record.camera_height == pytest.approx(position[2])
+
+
+def test_kinematic_imu_follows_the_trajectory() -> None:
+    sink = run(scenario())
+    trajectory = Table4Trajectory()
+    gyro = np.array([s.gyro for s in sink.imu])
+    expected = np.array([angular_velocity_body(trajectory, s.t) for s in sink.imu])
+    # Noisy, but centred on the truth: the mean error is far below the signal.
+    assert np.abs((gyro - expected).mean(axis=0)).max() < 0.02
+    truth = sink.truths[250]
+    accel = np.array([s.accel for s in sink.imu[240:260]]).mean(axis=0)
+    gravity_body = truth.rotation.T @ (truth.acceleration + [0.0, 0.0, 9.81])
+    np.testing.assert_allclose(accel, gravity_body, atol=0.1)
+
+
+def test_same_seed_same_frames_other_seed_other_noise() -> None:
+    def digest(config: Scenario) -> str:
+        sink = run(config)
+        hasher = hashlib.sha256()
+        for image, _ in sink.frames[:5]:
+            hasher.update(image.tobytes())
+        for sample in sink.imu[:50]:
+            hasher.update(sample.gyro.tobytes())
+        return hasher.hexdigest()
+
+    assert digest(scenario(duration_s=0.2, seed=3)) == digest(scenario(duration_s=0.2, seed=3))
+    assert digest(scenario(duration_s=0.2, seed=3)) != digest(scenario(duration_s=0.2, seed=4))
+
+
+def test_dropped_frames() -> None:
+    sink = run(scenario(duration_s=2.0, sensors={"camera": {"drop_probability": 0.5}}))
+    dropped = sum(image is None for image, _ in sink.frames)
+    assert len(sink.frames) == 60
+    assert 15 <= dropped <= 45
+
+
+def test_hover_thrust_holds_the_vehicle() -> None:
+    config = scenario(
+        duration_s=2.0,
+        initial={"position_m": [0.0, 0.0, 0.75]},
+        sensors={"camera": {"enabled": False}},
+        source={"kind": "commands", "commands": [{"t_s": 0.0, "thrust_hover_fraction": 1.0}]},
+    )
+    sink = run(config)
+    final = sink.truths[-1]
+    np.testing.assert_allclose(final.position, [0.0, 0.0, 0.75], atol=1e-3)
+    assert all(c.thrust == pytest.approx(0.032 * 9.81, rel=0.05) for c in sink.commands)
+    np.testing.assert_allclose(final.rotation, euler_to_matrix(0, 0, 0), atol=1e-6)
