@@ -1,0 +1,580 @@
+"""Rigid-body dynamics of a small quadrotor behind an attitude autopilot.
+
+The vehicle takes the §4.2 command (roll, pitch in rad, yaw rate in rad/s,
+collective thrust in N). An ideal autopilot stands in for the real one: the
+roll and pitch angles follow the command as the second-order system
+φ̈ = ωn² (φ* − φ) − 2 ζ ωn φ̇ (same for θ), the yaw rate ψ̇ follows its command
+as a first-order lag, and the rotors' thrust follows the thrust command as a
+first-order lag. The autopilot turns the wanted Euler accelerations into a
+body torque (limited by what four rotors on their arms can produce) and the
+rigid body integrates it: body rates ω in {B}, R_WB updated with Rodrigues'
+formula. Forces, in {W} (ENU, z up): thrust T along z_B (raised by ground
+effect near the floor), gravity, linear drag on the velocity relative to the
+air (drag coefficients in {B}), and the floor.
+
+Frames and conventions (DESIGN.md §3): R_WB = Rz(ψ) Ry(θ) Rx(φ) (eq. 6); the
+position is the centre of gravity (CG) in {W}, m.
+
+Ground contact. The vehicle stands on four feet, one under each motor, a leg
+height below the CG; its lowest point is the lowest foot. A foot below z = 0
+compresses its leg: the floor pushes up with a stiff spring-damper on the
+compression (never pulling), integrated implicitly so it is stable at any
+step, and a hard stop limits the compression to ``max_leg_compression`` (an
+inelastic impact beyond it). Touchdown is therefore a short deceleration
+spike, tens of m/s² for ordinary landing speeds, which is what an IMU sees.
+While touching the floor, Coulomb friction holds the feet (the vehicle stays
+put unless pushed harder than μ·N), and the feet level the body: roll and
+pitch are driven to zero and the yaw rate to zero with the attitude loop's
+response, whatever is commanded. The levelling is a model of the feet's
+torques, not a simulation of each foot.
+
+The hot path (:meth:`Quadrotor.step`) works on plain floats: small numpy
+arrays cost more than the arithmetic at this size.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
+from scipy.linalg import expm
+
+from quadland.config import StrictModel
+from quadland.geometry import FloatArray, euler_to_matrix
+from quadland.messages import AttitudeThrustCommand, GroundTruth
+from quadland.sim.wind import Vector3, Wind
+
+logger = logging.getLogger(__name__)
+
+#: Standard gravity, m/s².
+GRAVITY = 9.81
+#: Steps between re-orthonormalisations of R_WB (rounding drift is ~1e-16 per step).
+_ORTHONORMALISE_EVERY = 256
+#: Below this rotation angle per step (rad) Rodrigues' coefficients use their series.
+_SMALL_ANGLE = 1e-4
+#: cos θ is kept above this so the Euler-rate mapping stays finite near ±90° pitch.
+_MIN_COS_PITCH = 1e-3
+
+
+class VehicleConfig(StrictModel):
+    """Physical and autopilot parameters of the simulated vehicle.
+
+    Defaults: a Crazyflie 2.x carrying a 4.7 g analog camera (thesis §3.1).
+    Units are SI: kg, m, kg·m², N, s, rad, rad/s, N·s/m, N/m.
+    """
+
+    mass: PositiveFloat = 0.032
+    #: Distance from the CG to each motor, m (X configuration).
+    arm_length: PositiveFloat = 0.046
+    #: Principal moments of inertia about x_B, y_B, z_B, kg·m².
+    inertia: tuple[PositiveFloat, PositiveFloat, PositiveFloat] = (1.4e-5, 1.4e-5, 2.2e-5)
+    #: Collective thrust limits of the four rotors, N.
+    max_thrust: PositiveFloat = 0.58
+    min_thrust: NonNegativeFloat = 0.0
+    #: First-order lag of the rotors' thrust, s (0: instantaneous).
+    motor_time_constant: NonNegativeFloat = 0.03
+    #: Rotor drag torque per unit thrust, N·m/N; limits the yaw torque.
+    yaw_torque_per_thrust: PositiveFloat = 0.006
+    #: Attitude loop (roll, pitch): natural frequency ωn (rad/s) and damping ratio ζ.
+    attitude_natural_frequency: PositiveFloat = 20.0
+    attitude_damping: PositiveFloat = 0.75
+    #: First-order time constant of the yaw-rate response, s.
+    yaw_rate_time_constant: PositiveFloat = 0.08
+    #: Limits applied to the commands: |roll|, |pitch| ≤ max_tilt (rad), |yaw rate|, rad/s.
+    max_tilt: float = Field(default=math.radians(30.0), gt=0.0, lt=math.pi / 2)
+    max_yaw_rate: PositiveFloat = math.radians(200.0)
+    #: Linear drag per axis of {B}: force = −k · (air-relative velocity in {B}), N·s/m.
+    drag_coefficients: tuple[NonNegativeFloat, NonNegativeFloat, NonNegativeFloat] = (
+        0.007,
+        0.007,
+        0.008,
+    )
+    #: Rotor radius for ground effect (Cheeseman–Bennett), m.
+    rotor_radius: NonNegativeFloat = 0.0235
+    #: Upper clamp of the ground-effect thrust gain; 1 disables ground effect.
+    ground_effect_max_gain: float = Field(default=1.5, ge=1.0)
+    #: Height of the CG above the feet (the lowest points), m, legs uncompressed.
+    leg_height: PositiveFloat = 0.02
+    #: Floor contact: spring stiffness (N/m) and damping (N·s/m) of the legs.
+    contact_stiffness: PositiveFloat = 800.0
+    contact_damping: NonNegativeFloat = 3.0
+    #: Hard stop of the legs' compression, m (an inelastic impact beyond it).
+    max_leg_compression: PositiveFloat = 0.01
+    #: Coulomb friction coefficient between feet and floor.
+    friction_coefficient: NonNegativeFloat = 0.6
+
+    @model_validator(mode="after")
+    def _check_limits(self) -> VehicleConfig:
+        if self.min_thrust > self.max_thrust:
+            raise ValueError(
+                f"min_thrust {self.min_thrust} N exceeds max_thrust {self.max_thrust} N"
+            )
+        if self.max_leg_compression >= self.leg_height:
+            raise ValueError("max_leg_compression must be smaller than leg_height")
+        return self
+
+    @property
+    def hover_thrust(self) -> float:
+        """Thrust that balances the weight, m·g, N."""
+        return self.mass * GRAVITY
+
+    @property
+    def max_torque(self) -> Vector3:
+        """Largest body torque (x, y, z) the four rotors can produce, N·m.
+
+        Roll/pitch: two motors at full thrust on one side, two off, on an X
+        frame: arm·T_max/(2√2). Yaw: κ·T_max/2 (κ = yaw_torque_per_thrust).
+        """
+        roll_pitch = self.arm_length * self.max_thrust / (2.0 * math.sqrt(2.0))
+        return roll_pitch, roll_pitch, self.yaw_torque_per_thrust * self.max_thrust / 2.0
+
+
+def ground_effect_gain(height: float, rotor_radius: float, max_gain: float) -> float:
+    """Cheeseman–Bennett thrust gain 1 / (1 − (R / 4z)²) at rotor height z (m), clamped."""
+    if rotor_radius <= 0.0 or max_gain <= 1.0:
+        return 1.0
+    ratio = rotor_radius / (4.0 * height) if height > 0.0 else math.inf
+    if ratio >= 1.0:
+        return max_gain
+    return min(1.0 / (1.0 - ratio * ratio), max_gain)
+
+
+def euler_from_elements(
+    r11: float, r21: float, r31: float, r32: float, r33: float
+) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) in rad from the five entries of R_WB = Rz Ry Rx they depend on.
+
+    The same as :func:`quadland.geometry.matrix_to_euler` away from ±90° pitch,
+    at a fraction of the cost (for per-sample use).
+    """
+    return (
+        math.atan2(r32, r33),
+        math.atan2(-r31, math.sqrt(r32 * r32 + r33 * r33)),
+        math.atan2(r21, r11),
+    )
+
+
+def _attitude_step_coefficients(
+    config: VehicleConfig, dt: float
+) -> tuple[float, float, float, float]:
+    """Exact discretisation of the loops over one step dt.
+
+    Returns (a, b, yaw_decay, motor_decay): for the attitude loop the rate at
+    the end of the step is a·(φ − φ*) + b·φ̇; the yaw rate and the thrust
+    approach their commands by the factors yaw_decay and motor_decay.
+    """
+    wn = config.attitude_natural_frequency
+    zeta = config.attitude_damping
+    transition = expm(np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]]) * dt)
+    tau_m = config.motor_time_constant
+    return (
+        float(transition[1, 0]),
+        float(transition[1, 1]),
+        math.exp(-dt / config.yaw_rate_time_constant),
+        math.exp(-dt / tau_m) if tau_m > 0.0 else 0.0,
+    )
+
+
+def _clamp(value: float, low: float, high: float) -> float:
+    return low if value < low else high if value > high else value
+
+
+class Quadrotor:
+    """A simulated quadrotor: state, :meth:`step`, ground truth and specific force.
+
+    State: CG position and velocity in {W} (m, m/s), R_WB, body angular
+    velocity ω in {B} (rad/s), the rotors' actual collective thrust (N) and
+    the time t (s). A start with the feet at or below the floor (e.g.
+    ``position=(x, y, 0)``) rests the vehicle on the floor, level, at
+    equilibrium. ``wind`` (optional) gives the air velocity that drag acts on.
+    """
+
+    __slots__ = (
+        "_acceleration",
+        "_bad_command_logged",
+        "_coefficients",
+        "_coefficients_dt",
+        "_contact",
+        "_inverse_mass",
+        "_omega",
+        "_position",
+        "_rotation",
+        "_specific_force",
+        "_steps",
+        "_thrust",
+        "_velocity",
+        "_wind",
+        "config",
+        "t",
+    )
+
+    def __init__(
+        self,
+        config: VehicleConfig | None = None,
+        *,
+        position: Vector3 = (0.0, 0.0, 0.0),
+        velocity: Vector3 = (0.0, 0.0, 0.0),
+        yaw: float = 0.0,
+        thrust: float = 0.0,
+        t: float = 0.0,
+        wind: Wind | None = None,
+    ) -> None:
+        self.config = config or VehicleConfig()
+        self.t = float(t)
+        self._wind = wind
+        self._inverse_mass = 1.0 / self.config.mass
+        self._rotation: tuple[float, ...] = tuple(euler_to_matrix(0.0, 0.0, yaw).ravel().tolist())
+        self._omega: Vector3 = (0.0, 0.0, 0.0)
+        self._thrust = _clamp(float(thrust), self.config.min_thrust, self.config.max_thrust)
+        self._coefficients_dt = -1.0
+        self._coefficients = (0.0, 0.0, 0.0, 0.0)
+        self._steps = 0
+        self._bad_command_logged = False
+        x, y, z = (float(v) for v in position)
+        if z <= self.config.leg_height:
+            self._rest_on_floor(x, y)
+        else:
+            self._position: Vector3 = (x, y, z)
+            self._velocity: Vector3 = tuple(float(v) for v in velocity)  # type: ignore[assignment]
+            self._contact = False
+            self._set_free_flight_acceleration()
+
+    def _rest_on_floor(self, x: float, y: float) -> None:
+        """Level, still, with the legs compressed by the weight the rotors don't carry."""
+        cfg = self.config
+        gain = ground_effect_gain(cfg.leg_height, cfg.rotor_radius, cfg.ground_effect_max_gain)
+        normal_force = max(cfg.hover_thrust - gain * self._thrust, 0.0)
+        compression = min(normal_force / cfg.contact_stiffness, cfg.max_leg_compression)
+        self._position = (x, y, cfg.leg_height - compression)
+        self._velocity = (0.0, 0.0, 0.0)
+        self._contact = normal_force > 0.0
+        if self._contact:
+            self._acceleration: Vector3 = (0.0, 0.0, 0.0)
+            self._specific_force: Vector3 = (0.0, 0.0, GRAVITY)
+        else:
+            self._set_free_flight_acceleration()
+
+    def _set_free_flight_acceleration(self) -> None:
+        """Acceleration and specific force of the current state with no floor contact."""
+        r11, r12, r13, r21, r22, r23, r31, r32, r33 = self._rotation
+        vx, vy, vz = self._velocity
+        wx, wy, wz = self._wind.velocity_components(self.t) if self._wind else (0.0, 0.0, 0.0)
+        fx, fy, fz = self._thrust_and_drag(
+            self._rotation, vx - wx, vy - wy, vz - wz, self._position[2]
+        )
+        im = self._inverse_mass
+        self._acceleration = (fx * im, fy * im, fz * im - GRAVITY)
+        self._specific_force = (
+            (r11 * fx + r21 * fy + r31 * fz) * im,
+            (r12 * fx + r22 * fy + r32 * fz) * im,
+            (r13 * fx + r23 * fy + r33 * fz) * im,
+        )
+
+    def _thrust_and_drag(
+        self, rotation: tuple[float, ...], ax: float, ay: float, az: float, height: float
+    ) -> Vector3:
+        """Thrust plus drag in {W}, N, for air-relative velocity (ax, ay, az) in {W}."""
+        cfg = self.config
+        r11, r12, r13, r21, r22, r23, r31, r32, r33 = rotation
+        kx, ky, kz = cfg.drag_coefficients
+        thrust = self._thrust * ground_effect_gain(
+            height, cfg.rotor_radius, cfg.ground_effect_max_gain
+        )
+        # Drag in {B}: −k ⊙ (R^T v_air); the thrust adds along z_B.
+        dx = -kx * (r11 * ax + r21 * ay + r31 * az)
+        dy = -ky * (r12 * ax + r22 * ay + r32 * az)
+        dz = -kz * (r13 * ax + r23 * ay + r33 * az) + thrust
+        return (
+            r11 * dx + r12 * dy + r13 * dz,
+            r21 * dx + r22 * dy + r23 * dz,
+            r31 * dx + r32 * dy + r33 * dz,
+        )
+
+    # ------------------------------------------------------------------ state
+    @property
+    def hover_thrust(self) -> float:
+        """Thrust that balances the weight, m·g, N."""
+        return self.config.hover_thrust
+
+    @property
+    def thrust(self) -> float:
+        """The rotors' actual collective thrust (after the motor lag, before ground effect), N."""
+        return self._thrust
+
+    @property
+    def on_ground(self) -> bool:
+        """True while a foot touches the floor (the floor pushed during the last step)."""
+        return self._contact
+
+    @property
+    def position(self) -> FloatArray:
+        """CG position in {W}, m."""
+        return np.array(self._position)
+
+    @property
+    def rotation(self) -> FloatArray:
+        """R_WB (columns: body axes in {W})."""
+        return np.array(self._rotation).reshape(3, 3)
+
+    @property
+    def lowest_point_height(self) -> float:
+        """Height of the lowest foot above the floor with the legs uncompressed, m.
+
+        Negative while the legs are compressed against the floor.
+        """
+        return self._position[2] - self._feet_depth(self._rotation)
+
+    def _feet_depth(self, rotation: tuple[float, ...]) -> float:
+        """How far below the CG the lowest foot is, m, for attitude R_WB.
+
+        Feet at (±a/√2, ±a/√2, −h) in {B}: the lowest has world z offset
+        −h·r33 − (a/√2)(|r31| + |r32|).
+        """
+        cfg = self.config
+        r31, r32, r33 = rotation[6], rotation[7], rotation[8]
+        return cfg.leg_height * r33 + cfg.arm_length * math.sqrt(0.5) * (abs(r31) + abs(r32))
+
+    def specific_force_body(self) -> FloatArray:
+        """Specific force (acceleration minus gravity) in {B} over the last step, m/s².
+
+        What an ideal accelerometer reads: +g on z_B when resting level.
+        """
+        return np.array(self._specific_force)
+
+    def ground_truth(self, t: float | None = None) -> GroundTruth:
+        """The exact state now (stamped ``t`` if given, else the simulation time).
+
+        ``acceleration`` is the mean acceleration over the last step.
+        """
+        return GroundTruth(
+            t=self.t if t is None else t,
+            position=np.array(self._position),
+            velocity=np.array(self._velocity),
+            acceleration=np.array(self._acceleration),
+            rotation=np.array(self._rotation).reshape(3, 3),
+            angular_velocity=np.array(self._omega),
+            on_ground=self._contact,
+        )
+
+    # ------------------------------------------------------------------- step
+    def _sanitised(self, command: AttitudeThrustCommand) -> tuple[float, float, float, float]:
+        """The command within the vehicle's limits; non-finite commands mean level and idle."""
+        cfg = self.config
+        roll, pitch, yaw_rate, thrust = (
+            command.roll,
+            command.pitch,
+            command.yaw_rate,
+            command.thrust,
+        )
+        if not (
+            math.isfinite(roll)
+            and math.isfinite(pitch)
+            and math.isfinite(yaw_rate)
+            and math.isfinite(thrust)
+        ):
+            if not self._bad_command_logged:
+                logger.warning("non-finite command %s: levelling with minimum thrust", command)
+                self._bad_command_logged = True
+            return 0.0, 0.0, 0.0, cfg.min_thrust
+        tilt = cfg.max_tilt
+        return (
+            _clamp(roll, -tilt, tilt),
+            _clamp(pitch, -tilt, tilt),
+            _clamp(yaw_rate, -cfg.max_yaw_rate, cfg.max_yaw_rate),
+            _clamp(thrust, cfg.min_thrust, cfg.max_thrust),
+        )
+
+    def step(self, command: AttitudeThrustCommand, dt: float) -> None:
+        """Advance the vehicle by dt seconds under ``command`` (held over the step)."""
+        if not dt > 0.0:
+            logger.warning("ignored a step of non-positive duration %r s", dt)
+            return
+        cfg = self.config
+        if dt != self._coefficients_dt:
+            self._coefficients = _attitude_step_coefficients(cfg, dt)
+            self._coefficients_dt = dt
+        rate_from_error, rate_from_rate, yaw_decay, motor_decay = self._coefficients
+        roll_cmd, pitch_cmd, yaw_rate_cmd, thrust_cmd = self._sanitised(command)
+        if self._contact:
+            roll_cmd = pitch_cmd = yaw_rate_cmd = 0.0
+
+        # ---- rotors
+        self._thrust = thrust_cmd + (self._thrust - thrust_cmd) * motor_decay
+
+        # ---- attitude: Euler angles and rates from R_WB and ω
+        r11, r12, r13, r21, r22, r23, r31, r32, r33 = self._rotation
+        p, q, r = self._omega
+        cos_pitch = max(math.sqrt(r32 * r32 + r33 * r33), _MIN_COS_PITCH)
+        sin_pitch = -r31
+        sin_roll = r32 / cos_pitch
+        cos_roll = r33 / cos_pitch
+        roll = math.atan2(r32, r33)
+        pitch = math.atan2(sin_pitch, cos_pitch)
+        yaw_part = sin_roll * q + cos_roll * r
+        roll_rate = p + yaw_part * sin_pitch / cos_pitch
+        pitch_rate = cos_roll * q - sin_roll * r
+        yaw_rate = yaw_part / cos_pitch
+
+        # Wanted Euler accelerations: exact one-step responses of the loops.
+        roll_acc = (
+            rate_from_error * (roll - roll_cmd) + rate_from_rate * roll_rate - roll_rate
+        ) / dt
+        pitch_acc = (
+            rate_from_error * (pitch - pitch_cmd) + rate_from_rate * pitch_rate - pitch_rate
+        ) / dt
+        yaw_acc = (yaw_rate_cmd - yaw_rate) * (1.0 - yaw_decay) / dt
+
+        # ω̇ = W(η) η̈ + Ẇ(η, η̇) η̇ for ω = W(η) η̇ (ZYX Euler angles).
+        cc = cos_roll * cos_pitch
+        sc = sin_roll * cos_pitch
+        want_p = roll_acc - sin_pitch * yaw_acc - cos_pitch * pitch_rate * yaw_rate
+        want_q = (
+            cos_roll * pitch_acc
+            + sc * yaw_acc
+            - sin_roll * roll_rate * pitch_rate
+            + cc * roll_rate * yaw_rate
+            - sin_roll * sin_pitch * pitch_rate * yaw_rate
+        )
+        want_r = (
+            -sin_roll * pitch_acc
+            + cc * yaw_acc
+            - cos_roll * roll_rate * pitch_rate
+            - sc * roll_rate * yaw_rate
+            - cos_roll * sin_pitch * pitch_rate * yaw_rate
+        )
+
+        # Torque the autopilot asks for, limited by the rotors; rigid-body Euler equations.
+        jx, jy, jz = cfg.inertia
+        tx_max, ty_max, tz_max = cfg.max_torque
+        gyro_x = (jz - jy) * q * r
+        gyro_y = (jx - jz) * r * p
+        gyro_z = (jy - jx) * p * q
+        torque_x = _clamp(jx * want_p + gyro_x, -tx_max, tx_max)
+        torque_y = _clamp(jy * want_q + gyro_y, -ty_max, ty_max)
+        torque_z = _clamp(jz * want_r + gyro_z, -tz_max, tz_max)
+        p_new = p + dt * (torque_x - gyro_x) / jx
+        q_new = q + dt * (torque_y - gyro_y) / jy
+        r_new = r + dt * (torque_z - gyro_z) / jz
+        self._omega = (p_new, q_new, r_new)
+
+        # R ← R · exp(dt · ω̂_mid) (Rodrigues), ω_mid the mean rate over the step.
+        ax = 0.5 * dt * (p + p_new)
+        ay = 0.5 * dt * (q + q_new)
+        az = 0.5 * dt * (r + r_new)
+        angle_sq = ax * ax + ay * ay + az * az
+        if angle_sq < _SMALL_ANGLE * _SMALL_ANGLE:
+            sin_term = 1.0 - angle_sq / 6.0
+            cos_term = 0.5 - angle_sq / 24.0
+        else:
+            angle = math.sqrt(angle_sq)
+            sin_term = math.sin(angle) / angle
+            cos_term = (1.0 - math.cos(angle)) / angle_sq
+        e11 = 1.0 - cos_term * (ay * ay + az * az)
+        e22 = 1.0 - cos_term * (ax * ax + az * az)
+        e33 = 1.0 - cos_term * (ax * ax + ay * ay)
+        bxy = cos_term * ax * ay
+        bxz = cos_term * ax * az
+        byz = cos_term * ay * az
+        e12 = bxy - sin_term * az
+        e21 = bxy + sin_term * az
+        e13 = bxz + sin_term * ay
+        e31 = bxz - sin_term * ay
+        e23 = byz - sin_term * ax
+        e32 = byz + sin_term * ax
+        rotation = (
+            r11 * e11 + r12 * e21 + r13 * e31,
+            r11 * e12 + r12 * e22 + r13 * e32,
+            r11 * e13 + r12 * e23 + r13 * e33,
+            r21 * e11 + r22 * e21 + r23 * e31,
+            r21 * e12 + r22 * e22 + r23 * e32,
+            r21 * e13 + r22 * e23 + r23 * e33,
+            r31 * e11 + r32 * e21 + r33 * e31,
+            r31 * e12 + r32 * e22 + r33 * e32,
+            r31 * e13 + r32 * e23 + r33 * e33,
+        )
+        self._steps += 1
+        if self._steps % _ORTHONORMALISE_EVERY == 0:
+            rotation = _orthonormalised(rotation)
+        self._rotation = rotation
+        self._translate(rotation, dt)
+        self.t += dt
+
+    def _translate(self, rotation: tuple[float, ...], dt: float) -> None:
+        """Advance position and velocity over dt under thrust, drag, gravity and the floor."""
+        cfg = self.config
+        m = cfg.mass
+        im = self._inverse_mass
+        x, y, z = self._position
+        vx, vy, vz = self._velocity
+        wx, wy, wz = self._wind.velocity_components(self.t) if self._wind else (0.0, 0.0, 0.0)
+        fx, fy, fz = self._thrust_and_drag(rotation, vx - wx, vy - wy, vz - wz, z)
+        fz_without_floor = fz - m * GRAVITY
+
+        # Vertical: free flight unless a foot ends the step below the floor.
+        vz_new = vz + dt * fz_without_floor * im
+        z_new = z + 0.5 * dt * (vz + vz_new)
+        feet_depth = self._feet_depth(rotation)
+        normal = 0.0
+        if z_new < feet_depth:
+            # Implicit spring-damper: N = k (depth − z') − c vz', z' = z + dt (vz + vz')/2.
+            k = cfg.contact_stiffness
+            c = cfg.contact_damping
+            vz_floor = (m * vz + dt * (fz_without_floor + k * (feet_depth - z - 0.5 * dt * vz))) / (
+                m + dt * c + 0.5 * dt * dt * k
+            )
+            z_floor = z + 0.5 * dt * (vz + vz_floor)
+            normal = k * (feet_depth - z_floor) - c * vz_floor
+            if normal > 0.0:
+                vz_new, z_new = vz_floor, z_floor
+                lowest_allowed = feet_depth - cfg.max_leg_compression
+                if z_new < lowest_allowed:  # legs bottom out: inelastic stop
+                    z_new = lowest_allowed
+                    vz_new = max(vz_new, 0.0)
+                normal = m * (vz_new - vz) / dt - fz_without_floor
+            else:
+                normal = 0.0
+
+        # Horizontal: Coulomb friction while the floor pushes.
+        vx_new = vx + dt * fx * im
+        vy_new = vy + dt * fy * im
+        if normal > 0.0:
+            speed = math.hypot(vx_new, vy_new)
+            friction_dv = cfg.friction_coefficient * normal * dt * im
+            if speed <= friction_dv:
+                vx_new = vy_new = 0.0
+            else:
+                scale = 1.0 - friction_dv / speed
+                vx_new *= scale
+                vy_new *= scale
+
+        self._position = (x + 0.5 * dt * (vx + vx_new), y + 0.5 * dt * (vy + vy_new), z_new)
+        self._velocity = (vx_new, vy_new, vz_new)
+        self._contact = normal > 0.0
+        ax_w = (vx_new - vx) / dt
+        ay_w = (vy_new - vy) / dt
+        az_w = (vz_new - vz) / dt
+        self._acceleration = (ax_w, ay_w, az_w)
+        sx, sy, sz = ax_w, ay_w, az_w + GRAVITY
+        r11, r12, r13, r21, r22, r23, r31, r32, r33 = rotation
+        self._specific_force = (
+            r11 * sx + r21 * sy + r31 * sz,
+            r12 * sx + r22 * sy + r32 * sz,
+            r13 * sx + r23 * sy + r33 * sz,
+        )
+
+
+def _orthonormalised(rotation: tuple[float, ...]) -> tuple[float, ...]:
+    """The nearest-by-Gram–Schmidt rotation: columns x, y orthonormalised, z = x × y."""
+    r11, r12, _, r21, r22, _, r31, r32, _ = rotation
+    norm = math.sqrt(r11 * r11 + r21 * r21 + r31 * r31)
+    r11, r21, r31 = r11 / norm, r21 / norm, r31 / norm
+    dot = r11 * r12 + r21 * r22 + r31 * r32
+    r12, r22, r32 = r12 - dot * r11, r22 - dot * r21, r32 - dot * r31
+    norm = math.sqrt(r12 * r12 + r22 * r22 + r32 * r32)
+    r12, r22, r32 = r12 / norm, r22 / norm, r32 / norm
+    r13 = r21 * r32 - r31 * r22
+    r23 = r31 * r12 - r11 * r32
+    r33 = r11 * r22 - r21 * r12
+    return (r11, r12, r13, r21, r22, r23, r31, r32, r33)

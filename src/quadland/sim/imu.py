@@ -1,0 +1,183 @@
+"""Simulated inertial sensors: gyro, accelerometer, the autopilot's attitude, a range sensor.
+
+Error models (units per field in :class:`ImuConfig`):
+
+* gyro and accelerometer: reading = truth + bias + white noise. The white
+  noise of density N (unit/√Hz) sampled at rate f has standard deviation
+  N·√f per sample; the bias starts at the configured initial bias and walks:
+  its increment over one sample period T has standard deviation B·√T for a
+  random-walk density B (unit/s/√Hz), so its spread grows as B·√t.
+  Each call to :meth:`Imu.sample` advances the errors by one nominal period
+  1/rate_hz; the simulator calls it at that rate.
+* attitude, as an autopilot's estimator reports it: truth + bias + a
+  first-order Gauss–Markov error (standard deviation and correlation time
+  configurable; time constant 0 gives white noise).
+* downward range (like the ToF sensor of a Crazyflie flow deck, off by
+  default): the distance along −z_B from the body origin to the floor z = 0,
+  plus white noise; NaN beyond its range or when it does not point down.
+
+Every draw goes through the numpy Generator given to :class:`Imu`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import NonNegativeFloat, PositiveFloat, model_validator
+
+from quadland.config import StrictModel
+from quadland.geometry import FloatArray, wrap_angle
+from quadland.messages import Attitude, GroundTruth, ImuSample, RangeSample
+from quadland.sim.dynamics import euler_from_elements
+from quadland.sim.wind import GaussMarkovProcess, Vector3
+
+#: IMU samples whose errors are drawn at once.
+_ERROR_BLOCK = 1024
+
+
+class RangeSensorConfig(StrictModel):
+    """Downward time-of-flight range sensor (VL53L1x-like); off by default.
+
+    rate_hz: sample rate, Hz. min_range, max_range: valid distances, m.
+    noise_std: white noise of a reading, m.
+    """
+
+    enabled: bool = False
+    rate_hz: PositiveFloat = 50.0
+    min_range: NonNegativeFloat = 0.01
+    max_range: PositiveFloat = 4.0
+    noise_std: NonNegativeFloat = 0.005
+
+    @model_validator(mode="after")
+    def _check_range(self) -> RangeSensorConfig:
+        if self.min_range >= self.max_range:
+            raise ValueError(f"min_range {self.min_range} m must be below max_range")
+        return self
+
+
+NonNegativeVector3 = tuple[NonNegativeFloat, NonNegativeFloat, NonNegativeFloat]
+
+
+class ImuConfig(StrictModel):
+    """IMU error model. Defaults: the Crazyflie 2.0's MPU-9250 datasheet noise.
+
+    rate_hz: sample rate, Hz. gyro_noise_density: rad/s/√Hz.
+    accel_noise_density: m/s²/√Hz. gyro_bias_random_walk: rad/s²/√Hz.
+    accel_bias_random_walk: m/s³/√Hz. gyro_initial_bias (rad/s) and
+    accel_initial_bias (m/s²): biases at the start, in {B}.
+    roll_pitch_noise_std, yaw_noise_std: standard deviation of the attitude
+    output's error, rad; attitude_noise_time_constant: its correlation time, s;
+    attitude_bias: constant (roll, pitch, yaw) error, rad.
+    """
+
+    rate_hz: PositiveFloat = 500.0
+    gyro_noise_density: NonNegativeFloat = 1.75e-4
+    accel_noise_density: NonNegativeFloat = 2.94e-3
+    gyro_bias_random_walk: NonNegativeFloat = 2.0e-5
+    accel_bias_random_walk: NonNegativeFloat = 4.0e-4
+    gyro_initial_bias: Vector3 = (0.0, 0.0, 0.0)
+    accel_initial_bias: Vector3 = (0.0, 0.0, 0.0)
+    roll_pitch_noise_std: NonNegativeFloat = 0.002
+    yaw_noise_std: NonNegativeFloat = 0.005
+    attitude_noise_time_constant: NonNegativeFloat = 0.2
+    attitude_bias: Vector3 = (0.0, 0.0, 0.0)
+    range_sensor: RangeSensorConfig = RangeSensorConfig()
+
+    @property
+    def period(self) -> float:
+        """Sample period, s."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def gyro_noise_std(self) -> float:
+        """Per-sample standard deviation of the gyro's white noise, rad/s."""
+        return self.gyro_noise_density * math.sqrt(self.rate_hz)
+
+    @property
+    def accel_noise_std(self) -> float:
+        """Per-sample standard deviation of the accelerometer's white noise, m/s²."""
+        return self.accel_noise_density * math.sqrt(self.rate_hz)
+
+
+class Imu:
+    """Gyro, accelerometer, attitude output and (optional) range sensor of a vehicle."""
+
+    __slots__ = ("_attitude_error", "_bias", "_errors", "_next_row", "_rng", "config")
+
+    def __init__(self, config: ImuConfig | None, rng: np.random.Generator) -> None:
+        self.config = config or ImuConfig()
+        self._rng = rng
+        # Bias state after the last drawn sample: gyro (rad/s) then accel (m/s²) in {B}.
+        self._bias = np.array([*self.config.gyro_initial_bias, *self.config.accel_initial_bias])
+        self._errors = np.empty((0, 6))
+        self._next_row = 0
+        cfg = self.config
+        self._attitude_error = GaussMarkovProcess(
+            (cfg.roll_pitch_noise_std, cfg.roll_pitch_noise_std, cfg.yaw_noise_std),
+            cfg.attitude_noise_time_constant,
+            rng,
+        )
+
+    def _draw_errors(self) -> None:
+        """Errors (bias + white noise) of the next block of samples, one row per sample."""
+        cfg = self.config
+        period = cfg.period
+        walk_std = math.sqrt(period) * np.repeat(
+            [cfg.gyro_bias_random_walk, cfg.accel_bias_random_walk], 3
+        )
+        white_std = np.repeat([cfg.gyro_noise_std, cfg.accel_noise_std], 3)
+        normals = self._rng.standard_normal((2, _ERROR_BLOCK, 6))
+        biases = self._bias + np.cumsum(normals[0] * walk_std, axis=0)
+        self._bias = biases[-1].copy()
+        self._errors = biases + normals[1] * white_std
+        self._next_row = 0
+
+    def sample(self, truth: GroundTruth, specific_force_body: FloatArray, t: float) -> ImuSample:
+        """One gyro + accelerometer reading of the true state, sensed at time t (s).
+
+        ``specific_force_body`` is the true specific force in {B}, m/s².
+        """
+        if self._next_row >= len(self._errors):
+            self._draw_errors()
+        error = self._errors[self._next_row]
+        self._next_row += 1
+        return ImuSample(
+            t=t,
+            gyro=truth.angular_velocity + error[:3],
+            accel=specific_force_body + error[3:],
+        )
+
+    def attitude(self, truth: GroundTruth, t: float) -> Attitude:
+        """The autopilot's attitude estimate at time t (s): roll, pitch, yaw in rad."""
+        rotation = truth.rotation
+        roll, pitch, yaw = euler_from_elements(
+            float(rotation[0, 0]),
+            float(rotation[1, 0]),
+            float(rotation[2, 0]),
+            float(rotation[2, 1]),
+            float(rotation[2, 2]),
+        )
+        noise_roll, noise_pitch, noise_yaw = self._attitude_error.value(t)
+        bias_roll, bias_pitch, bias_yaw = self.config.attitude_bias
+        return Attitude(
+            t=t,
+            roll=roll + bias_roll + noise_roll,
+            pitch=pitch + bias_pitch + noise_pitch,
+            yaw=float(wrap_angle(yaw + bias_yaw + noise_yaw)),
+        )
+
+    def range(self, truth: GroundTruth, t: float) -> RangeSample:
+        """Downward range reading at time t (s), m; NaN out of range or when disabled."""
+        sensor = self.config.range_sensor
+        if not sensor.enabled:
+            return RangeSample(t=t, distance=math.nan)
+        height = float(truth.position[2])
+        # Ray p − s·z_B meets z = 0 at s = z / (z_B · e_z).
+        down_component = float(truth.rotation[2, 2])
+        if down_component <= 0.0 or height <= 0.0:
+            return RangeSample(t=t, distance=math.nan)
+        distance = height / down_component
+        if not sensor.min_range <= distance <= sensor.max_range:
+            return RangeSample(t=t, distance=math.nan)
+        return RangeSample(t=t, distance=distance + sensor.noise_std * self._rng.standard_normal())
