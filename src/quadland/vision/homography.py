@@ -1,0 +1,298 @@
+"""Continuous homography: a camera's velocity over plane distance from image flow (§5.3.2).
+
+Geometry. A camera moves with linear velocity v and angular velocity ω, both
+its *own* motion expressed in the camera frame {C} (OpenCV axes). A static
+point X (in {C}) then moves as Ẋ = −ω̂ X − v: the thesis' eq. 13 writes this
+as Ẋ = ω̂ₛ X + vₛ with the *scene's* motion relative to the camera,
+(ωₛ, vₛ) = −(ω, v). For points on a plane nᵀX = d (n the unit normal
+pointing from the camera toward the plane, d > 0 its distance, m) this is
+Ẋ = H X with the continuous homography H = ω̂ₛ + vₛ nᵀ / d (eq. 16).
+
+Constraint. A calibrated point p = [x, y, 1] = X / Z has flow
+u = ṗ = (I − p e₃ᵀ) H p, two independent equations per point linear in H;
+they are the first two rows of eq. 15, p̂ H p = p̂ u (the third row is a
+combination of them), so their residual is the flow error itself. With the
+gyro known, ω̂ₛ is moved to the right-hand side (p̂ H̄ p = p̂ u − p̂ ω̂ₛ p) and
+H̄ = vₛ nᵀ / d is solved by linear least squares. The constraint cannot see
+H̄ + λI (p̂ p = 0), so the solve fixes h₃₃ = 0 and λ is recovered afterwards
+from the rank-one structure: H̄ + H̄ᵀ = (vₛ nᵀ + n vₛᵀ)/d has eigenvalues
+{(vₛ·n − |vₛ|)/d, 0, (vₛ·n + |vₛ|)/d}, so the middle eigenvalue of
+H_L + H_Lᵀ, for H_L = H̄ + λI, is 2λ (Ma, Soatto, Košecká, Sastry, "An
+Invitation to 3-D Vision", §5.3.4). Then n is H̄'s first right singular
+vector, its sign chosen so that the observed points lie in front of the
+camera (nᵀp = d / Z > 0), and v / d = −vₛ / d = −H̄ n.
+
+Skipping the λ step (a pseudo-inverse returns the trace-free member of the
+family, λ = −vₛ·n / 3d) biases the velocity along the normal: the vertical
+velocity of a downward camera.
+
+Units: points in normalised image coordinates (undistorted, x = X/Z,
+y = Y/Z); flow in normalised units per second; angular velocity rad/s;
+velocity over distance 1/s. All functions are pure; random draws go through
+the Generator passed in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from quadland.geometry import FloatArray
+
+#: Fewest points that determine the eight unknowns of the derotated homography.
+MIN_POINTS = 4
+#: Smallest ratio of the design matrix' singular values (smallest / largest)
+#: accepted; below it the points are collinear or otherwise degenerate.
+_CONDITION_TOLERANCE = 1e-6
+#: Entries of H (row-major) that are solved for; h₃₃ is fixed to 0 (the gauge λ).
+_SOLVED_ENTRIES = 8
+
+
+@dataclass(frozen=True)
+class NoEstimate:
+    """Why no velocity could be estimated, with the point counts seen."""
+
+    reason: str
+    n_points: int = 0
+    n_inliers: int = 0
+
+
+@dataclass(frozen=True)
+class HomographyEstimate:
+    """A solved derotated continuous homography and the motion it encodes.
+
+    homography: H̄ = vₛ nᵀ / d of eq. 16 (scene motion, 1/s), λ-normalised.
+    velocity_over_distance: the camera's own velocity over the plane
+    distance, v / d in {C}, 1/s. normal: unit plane normal in {C}, toward the
+    plane (undefined when v = 0). covariance: 3×3 of velocity_over_distance,
+    1/s². inliers: (N,) mask of the points used. residual_rms: RMS flow
+    residual of the inliers, normalised units per second.
+    """
+
+    homography: FloatArray
+    velocity_over_distance: FloatArray
+    normal: FloatArray
+    covariance: FloatArray
+    inliers: NDArray[np.bool_]
+    residual_rms: float
+
+    @property
+    def n_inliers(self) -> int:
+        return int(np.count_nonzero(self.inliers))
+
+
+def derotated_flow(
+    points: ArrayLike, flow: ArrayLike, angular_velocity_camera: ArrayLike
+) -> FloatArray:
+    """The flow with the rotation's part removed: u − (I − p e₃ᵀ) ω̂ₛ p, (N, 2).
+
+    ``angular_velocity_camera`` is the camera's own angular velocity ω in {C}
+    (rad/s); the scene rotates at ωₛ = −ω relative to the camera.
+    """
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    rays = np.column_stack([xy, np.ones(len(xy))])
+    rotation_flow = np.cross(-np.asarray(angular_velocity_camera, dtype=float), rays)
+    projected = rotation_flow[:, :2] - xy * rotation_flow[:, 2:3]
+    return np.asarray(flow, dtype=float).reshape(-1, 2) - projected
+
+
+def design_matrix(points: ArrayLike) -> FloatArray:
+    """Rows of u = (I − p e₃ᵀ) H p in the entries h₁₁ … h₃₂ of H (h₃₃ = 0), (2N, 8).
+
+    Rows alternate: the x equation, then the y equation, of each point.
+    """
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    x, y = xy[:, 0], xy[:, 1]
+    ones, zeros = np.ones_like(x), np.zeros_like(x)
+    rows_x = np.column_stack([x, y, ones, zeros, zeros, zeros, -x * x, -x * y])
+    rows_y = np.column_stack([zeros, zeros, zeros, x, y, ones, -x * y, -y * y])
+    return np.stack([rows_x, rows_y], axis=1).reshape(-1, _SOLVED_ENTRIES)
+
+
+def _homography_from_entries(entries: FloatArray) -> FloatArray:
+    """H_L (…, 3, 3) from the solved entries (…, 8), with h₃₃ = 0."""
+    full = np.concatenate([entries, np.zeros((*entries.shape[:-1], 1))], axis=-1)
+    return full.reshape(*entries.shape[:-1], 3, 3)
+
+
+def _flow_residuals(homographies: FloatArray, points: FloatArray, flow: FloatArray) -> FloatArray:
+    """Flow residuals u − (I − p e₃ᵀ) H p of every point under every H: (K, N, 2)."""
+    rays = np.column_stack([points, np.ones(len(points))])
+    mapped = np.einsum("kij,nj->kni", homographies, rays)
+    predicted = mapped[..., :2] - points[None, :, :] * mapped[..., 2:3]
+    return flow[None, :, :] - predicted
+
+
+def decompose(
+    homography_gauge: ArrayLike, points: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """λ-normalise H_L and decompose it: (H̄, v/d of the camera, n, middle eigenvector).
+
+    ``homography_gauge`` is any member H_L = H̄ + λI of the family the
+    constraint allows; ``points`` (N, 2) fix the sign of the normal (the
+    plane lies in front of the camera). The middle eigenvector of
+    H_L + H_Lᵀ is returned for the covariance's linearisation.
+    """
+    gauge = np.asarray(homography_gauge, dtype=float)
+    eigenvalues, eigenvectors = np.linalg.eigh(gauge + gauge.T)
+    derotated = gauge - 0.5 * eigenvalues[1] * np.eye(3)
+    _, _, rows_v = np.linalg.svd(derotated)
+    normal = rows_v[0]
+    mean_ray = np.append(np.asarray(points, dtype=float).reshape(-1, 2).mean(axis=0), 1.0)
+    if normal @ mean_ray < 0.0:
+        normal = -normal
+    return derotated, -(derotated @ normal), normal, eigenvectors[:, 1]
+
+
+def _velocity_jacobian(normal: FloatArray, middle_eigenvector: FloatArray) -> FloatArray:
+    """∂(v/d)/∂(h₁₁ … h₃₂), (3, 8), to first order about a rank-one H̄.
+
+    v/d = −H̄ n and H̄ = H_L − ½ γ₂(H_L + H_Lᵀ) I; with dH_L = E_ij,
+    dγ₂ = 2 eᵢ eⱼ (e the middle eigenvector), and H̄ dn = 0 for rank one,
+    so ∂(v/d)_a/∂h_ij = −δ_ai n_j + eᵢ eⱼ n_a.
+    """
+    jacobian = -np.kron(np.eye(3), normal) + np.outer(
+        normal, np.outer(middle_eigenvector, middle_eigenvector).ravel()
+    )
+    return jacobian[:, :_SOLVED_ENTRIES]
+
+
+def solve_continuous_homography(
+    points: ArrayLike,
+    flow: ArrayLike,
+    angular_velocity_camera: ArrayLike,
+    *,
+    flow_sigma_floor: float = 0.0,
+) -> HomographyEstimate | NoEstimate:
+    """Least-squares continuous homography of all points (one plane assumed).
+
+    points: (N, 2) normalised; flow: (N, 2) normalised per second;
+    angular_velocity_camera: the camera's own rate in {C}, rad/s.
+    flow_sigma_floor: lower bound on the flow noise (normalised/s) used in
+    the covariance, which otherwise comes from the residuals.
+    Returns :class:`NoEstimate` for fewer than four points, non-finite input
+    or degenerate (e.g. collinear) points.
+    """
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    uv = np.asarray(flow, dtype=float).reshape(-1, 2)
+    omega = np.asarray(angular_velocity_camera, dtype=float).reshape(3)
+    if xy.shape != uv.shape:
+        return NoEstimate(f"{len(xy)} points but {len(uv)} flow vectors", len(xy))
+    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(uv)) and np.all(np.isfinite(omega))):
+        return NoEstimate("non-finite points, flow or angular velocity", len(xy))
+    return _fit(xy, derotated_flow(xy, uv, omega), np.ones(len(xy), dtype=bool), flow_sigma_floor)
+
+
+def _fit(
+    points: FloatArray, flow: FloatArray, inliers: NDArray[np.bool_], flow_sigma_floor: float
+) -> HomographyEstimate | NoEstimate:
+    """Least squares on the inlier points of already derotated flow."""
+    count = int(np.count_nonzero(inliers))
+    if count < MIN_POINTS:
+        return NoEstimate(f"too few points ({count} < {MIN_POINTS})", len(points), count)
+    used_points, used_flow = points[inliers], flow[inliers]
+    design = design_matrix(used_points)
+    left, singular, rows_v = np.linalg.svd(design, full_matrices=False)
+    if singular[-1] <= _CONDITION_TOLERANCE * singular[0]:
+        return NoEstimate("degenerate points (collinear or coincident)", len(points), count)
+    target = used_flow.reshape(-1)
+    entries = rows_v.T @ ((left.T @ target) / singular)
+    gauge = _homography_from_entries(entries)
+    residuals = target - design @ entries
+    degrees_of_freedom = design.shape[0] - _SOLVED_ENTRIES
+    variance = float(residuals @ residuals) / degrees_of_freedom if degrees_of_freedom > 0 else 0.0
+    variance = max(variance, flow_sigma_floor**2)
+    entries_covariance = (rows_v.T / singular**2) @ rows_v * variance
+    derotated, velocity, normal, middle = decompose(gauge, used_points)
+    jacobian = _velocity_jacobian(normal, middle)
+    covariance = jacobian @ entries_covariance @ jacobian.T
+    if not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(covariance))):
+        return NoEstimate("numerical failure in the homography solve", len(points), count)
+    return HomographyEstimate(
+        homography=derotated,
+        velocity_over_distance=velocity,
+        normal=normal,
+        covariance=0.5 * (covariance + covariance.T),
+        inliers=inliers.copy(),
+        residual_rms=float(np.sqrt(np.mean(residuals**2) * 2.0)),
+    )
+
+
+def _minimal_sample_homographies(
+    points: FloatArray, flow: FloatArray, samples: NDArray[np.intp]
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """H_L of every 4-point sample (K, 3, 3) and a mask of the well-posed ones."""
+    design = design_matrix(points[samples].reshape(-1, 2)).reshape(len(samples), 8, 8)
+    target = flow[samples].reshape(len(samples), 8)
+    singular = np.linalg.svd(design, compute_uv=False)
+    well_posed = singular[:, -1] > _CONDITION_TOLERANCE * singular[:, 0]
+    design[~well_posed] = np.eye(_SOLVED_ENTRIES)
+    entries = np.linalg.solve(design, target[..., None])[..., 0]
+    return _homography_from_entries(entries), well_posed
+
+
+def ransac_continuous_homography(
+    points: ArrayLike,
+    flow: ArrayLike,
+    angular_velocity_camera: ArrayLike,
+    *,
+    threshold: float,
+    rng: np.random.Generator,
+    iterations: int = 64,
+    min_inliers: int = 8,
+    min_inlier_fraction: float = 0.0,
+    flow_sigma_floor: float = 0.0,
+) -> HomographyEstimate | NoEstimate:
+    """The continuous homography of the dominant plane among the points (RANSAC).
+
+    Hypotheses come from ``iterations`` random 4-point samples (drawn from
+    ``rng``); each is scored by the truncated squared flow residual (MSAC)
+    with ``threshold`` in normalised units per second; the best one's
+    inliers are refitted by least squares twice (re-selecting the inliers
+    in between). Fewer than ``max(min_inliers, min_inlier_fraction · N)``
+    inliers gives :class:`NoEstimate`. Other arguments as
+    :func:`solve_continuous_homography`.
+    """
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    uv = np.asarray(flow, dtype=float).reshape(-1, 2)
+    omega = np.asarray(angular_velocity_camera, dtype=float).reshape(3)
+    count = len(xy)
+    if xy.shape != uv.shape:
+        return NoEstimate(f"{count} points but {len(uv)} flow vectors", count)
+    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(uv)) and np.all(np.isfinite(omega))):
+        return NoEstimate("non-finite points, flow or angular velocity", count)
+    if count < MIN_POINTS:
+        return NoEstimate(f"too few points ({count} < {MIN_POINTS})", count)
+    required = max(min_inliers, int(np.ceil(min_inlier_fraction * count)), MIN_POINTS)
+    derotated = derotated_flow(xy, uv, omega)
+    samples = np.argsort(rng.random((iterations, count)), axis=1)[:, :MIN_POINTS]
+    homographies, well_posed = _minimal_sample_homographies(xy, derotated, samples)
+    squared = np.sum(_flow_residuals(homographies, xy, derotated) ** 2, axis=-1)
+    cost = np.minimum(squared, threshold**2).sum(axis=1)
+    cost[~well_posed] = np.inf
+    if not np.any(np.isfinite(cost)):
+        return NoEstimate("degenerate points (collinear or coincident)", count)
+    inliers = squared[int(np.argmin(cost))] < threshold**2
+    first = _fit_inliers(xy, derotated, inliers, required, flow_sigma_floor)
+    if isinstance(first, NoEstimate):
+        return first
+    residuals = _flow_residuals(first.homography[None], xy, derotated)[0]
+    return _fit_inliers(
+        xy, derotated, np.sum(residuals**2, axis=-1) < threshold**2, required, flow_sigma_floor
+    )
+
+
+def _fit_inliers(
+    points: FloatArray,
+    flow: FloatArray,
+    inliers: NDArray[np.bool_],
+    required: int,
+    flow_sigma_floor: float,
+) -> HomographyEstimate | NoEstimate:
+    """:func:`_fit` on the inliers, or NoEstimate when fewer than ``required`` remain."""
+    count = int(np.count_nonzero(inliers))
+    if count < required:
+        return NoEstimate(f"too few inliers ({count} < {required})", len(points), count)
+    return _fit(points, flow, inliers, flow_sigma_floor)
