@@ -1,0 +1,156 @@
+"""Controller parameters of one vehicle: mass, limits, gains, manoeuvre thresholds.
+
+A vehicle is adapted by editing its YAML file (``quadland/data/vehicles/``),
+never the code. Every quantity is SI (m, s, rad, N, kg); each field says its
+unit. :func:`load_control_config` reads a file; :func:`default_control_config`
+gives the Crazyflie 2.x defaults shipped with the package.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from pydantic import Field, model_validator
+
+from quadland.config import StrictModel, load_yaml_model
+from quadland.errors import ConfigError
+
+#: Name of the default vehicle file in ``quadland/data/vehicles/``.
+DEFAULT_VEHICLE = "crazyflie"
+
+
+class VehicleLimits(StrictModel):
+    """What the controller knows of the airframe.
+
+    rest_height_m is the height of the body origin above the surface when the
+    vehicle rests on it (its legs), so heights above ground are measured from it.
+    """
+
+    mass_kg: float = Field(gt=0)
+    gravity_mps2: float = Field(9.81, gt=0)
+    max_thrust_n: float = Field(gt=0)
+    max_tilt_rad: float = Field(gt=0, lt=1.5)
+    max_yaw_rate_radps: float = Field(gt=0)
+    min_vertical_acceleration_mps2: float = Field(
+        2.0, gt=0, description="lower bound of a_z + g, m/s²: thrust never vanishes in flight"
+    )
+    rest_height_m: float = Field(0.0, ge=0)
+
+    @property
+    def hover_thrust_n(self) -> float:
+        """Thrust that balances the weight, N."""
+        return self.mass_kg * self.gravity_mps2
+
+    @model_validator(mode="after")
+    def _can_hover(self) -> VehicleLimits:
+        if self.max_thrust_n <= self.hover_thrust_n:
+            raise ValueError(
+                f"max_thrust_n {self.max_thrust_n} N cannot lift mass_kg {self.mass_kg} kg; "
+                "raise max_thrust_n or lower mass_kg"
+            )
+        return self
+
+
+class PidGains(StrictModel):
+    """One axis of the set-point law (eq. 9): output is an acceleration, m/s².
+
+    kp in 1/s², ki in 1/s³, kd in 1/s; integral_limit bounds the integral term's
+    contribution (m/s²); output_limit bounds the axis output (m/s²).
+    """
+
+    kp: float = Field(ge=0)
+    ki: float = Field(0.0, ge=0)
+    kd: float = Field(0.0, ge=0)
+    integral_limit: float = Field(1.0, ge=0)
+    output_limit: float = Field(gt=0)
+
+
+class PositionControlConfig(StrictModel):
+    """PID per axis, the virtual target point and the yaw law."""
+
+    x: PidGains
+    y: PidGains
+    z: PidGains
+    max_position_error_m: float = Field(
+        1.0, gt=0, description="virtual target point: the error vector is clipped to this length"
+    )
+    yaw_kp: float = Field(gt=0, description="yaw rate per yaw error, 1/s")
+
+
+class TakeOffConfig(StrictModel):
+    """Open-loop thrust ramp: fraction of hover thrust, rising per second."""
+
+    initial_fraction: float = Field(0.6, gt=0, lt=1.5)
+    ramp_per_s: float = Field(0.3, gt=0)
+    max_fraction: float = Field(1.4, gt=1.0)
+    success_height_m: float = Field(0.1, gt=0)
+    timeout_s: float = Field(5.0, gt=0)
+    hover_height_m: float = Field(0.8, gt=0)
+
+
+class SoftLandConfig(StrictModel):
+    """Algorithm 1: descend at descent_speed_mps inside the cone R(z) = z·r_min/z_min.
+
+    The cone radius is capped at r_max_m (descent starts once within it at any
+    height). Below z_min_m the thrust is cut: open loop, starting at
+    cut_thrust_fraction of the last closed-loop thrust and falling by
+    cut_ramp_per_s (fraction per second) until touchdown.
+    """
+
+    descent_speed_mps: float = Field(0.2, gt=0)
+    z_min_m: float = Field(gt=0)
+    r_min_m: float = Field(gt=0)
+    r_max_m: float = Field(0.1, gt=0)
+    cut_thrust_fraction: float = Field(gt=0, le=1.0)
+    cut_ramp_per_s: float = Field(0.0, ge=0)
+
+
+class TouchdownConfig(StrictModel):
+    """Touchdown when the IMU's z specific force exceeds accel_spike_mps2, or when
+    the height above rest falls below height_m."""
+
+    accel_spike_mps2: float = Field(12.75, gt=0)
+    height_m: float = Field(gt=0)
+
+
+class EstimateQualityConfig(StrictModel):
+    """A state estimate is good when x, y, z variances are each below
+    max_position_variance_m2, z − σ_z > 0, and it is younger than max_age_s."""
+
+    max_position_variance_m2: float = Field(1.0, gt=0)
+    max_age_s: float = Field(0.1, gt=0)
+
+
+class ManoeuvreConfig(StrictModel):
+    take_off: TakeOffConfig = TakeOffConfig()
+    soft_land: SoftLandConfig
+    hard_land_thrust_fraction: float = Field(0.85, gt=0, lt=1.0)
+    touchdown: TouchdownConfig
+    waypoint_tolerance_m: float = Field(0.1, gt=0)
+    target_lost_after_s: float = Field(0.5, gt=0)
+
+
+class ControlConfig(StrictModel):
+    """Everything the supervisor and the controllers of one vehicle need."""
+
+    vehicle: VehicleLimits
+    position: PositionControlConfig
+    manoeuvres: ManoeuvreConfig
+    estimate: EstimateQualityConfig = EstimateQualityConfig()
+
+
+def load_control_config(path: str | Path) -> ControlConfig:
+    """Read a vehicle's controller parameters from YAML (one-line ConfigError on problems)."""
+    return load_yaml_model(path, ControlConfig)
+
+
+def default_control_config(vehicle: str = DEFAULT_VEHICLE) -> ControlConfig:
+    """The shipped parameters of a named vehicle (``crazyflie``)."""
+    files = resources.files("quadland") / "data" / "vehicles"
+    resource = files / f"{vehicle}.yaml"
+    if not resource.is_file():
+        shipped = sorted(item.name.removesuffix(".yaml") for item in files.iterdir())
+        raise ConfigError(f"no shipped vehicle '{vehicle}'; choose one of: {', '.join(shipped)}")
+    with resources.as_file(resource) as path:
+        return load_control_config(path)

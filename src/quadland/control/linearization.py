@@ -1,0 +1,94 @@
+"""Feedback linearization (§4.4.1, eq. 8 as corrected in DESIGN.md §5).
+
+A desired world acceleration a (m/s², {W}, gravity excluded) becomes the roll,
+pitch (rad) and collective thrust (N) that produce it through the rigid-body
+model of eq. 7, for the current yaw ψ. The vertical term a_z + g is kept
+positive and no larger than the thrust allows; the horizontal part is scaled
+down (direction kept) so the total tilt and the thrust stay within limits,
+vertical first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from quadland.control.config import VehicleLimits
+from quadland.geometry import FloatArray, euler_to_matrix
+
+
+@dataclass(frozen=True)
+class LinearizedCommand:
+    """Roll and pitch (rad), collective thrust (N), and the world acceleration
+    (m/s²) they actually produce, which differs from the request on the axes
+    where a limit was hit (``limited_axes``, bool per x, y, z)."""
+
+    roll: float
+    pitch: float
+    thrust: float
+    achieved_acceleration: FloatArray
+    limited_axes: NDArray[np.bool_]
+
+
+def acceleration_from_attitude_thrust(
+    roll: float, pitch: float, yaw: float, thrust: float, mass: float, gravity: float
+) -> FloatArray:
+    """Eq. 7: world acceleration (m/s²) of a body with attitude (rad) and thrust T (N):
+    m·p̈ = R e3 T − m g e3."""
+    thrust_direction = euler_to_matrix(roll, pitch, yaw)[:, 2]
+    return thrust_direction * thrust / mass - np.array([0.0, 0.0, gravity])
+
+
+def limit_acceleration(acceleration: ArrayLike, vehicle: VehicleLimits) -> FloatArray:
+    """The nearest acceleration (m/s², {W}) the vehicle can produce within its limits.
+
+    a_z + g is clipped to [min_vertical_acceleration, max_thrust/m]; then the
+    horizontal part is scaled so that the tilt stays below max_tilt and the
+    thrust below max_thrust.
+    """
+    requested = np.asarray(acceleration, dtype=float).reshape(3)
+    max_specific_thrust = vehicle.max_thrust_n / vehicle.mass_kg
+    vertical = float(
+        np.clip(
+            requested[2] + vehicle.gravity_mps2,
+            vehicle.min_vertical_acceleration_mps2,
+            max_specific_thrust,
+        )
+    )
+    horizontal = requested[:2]
+    horizontal_limit = min(
+        vertical * math.tan(vehicle.max_tilt_rad),
+        math.sqrt(max(max_specific_thrust**2 - vertical**2, 0.0)),
+    )
+    norm = float(np.hypot(*horizontal))
+    if norm > horizontal_limit:
+        horizontal = horizontal * (horizontal_limit / norm)
+    return np.array([horizontal[0], horizontal[1], vertical - vehicle.gravity_mps2])
+
+
+def attitude_thrust_for_acceleration(
+    acceleration: ArrayLike, yaw: float, vehicle: VehicleLimits
+) -> LinearizedCommand:
+    """Eq. 8: the attitude and thrust giving the world acceleration a (m/s²) at yaw ψ (rad).
+
+    θ* = atan2(a_x cosψ + a_y sinψ, a_z + g),
+    φ* = atan(cosθ* (a_x sinψ − a_y cosψ) / (a_z + g)),
+    T* = m (a_z + g) / (cosθ* cosφ*), after :func:`limit_acceleration`.
+    """
+    requested = np.asarray(acceleration, dtype=float).reshape(3)
+    achieved = limit_acceleration(requested, vehicle)
+    vertical = achieved[2] + vehicle.gravity_mps2
+    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+    pitch = math.atan2(achieved[0] * cos_yaw + achieved[1] * sin_yaw, vertical)
+    roll = math.atan(math.cos(pitch) * (achieved[0] * sin_yaw - achieved[1] * cos_yaw) / vertical)
+    thrust = vehicle.mass_kg * vertical / (math.cos(pitch) * math.cos(roll))
+    return LinearizedCommand(
+        roll=roll,
+        pitch=pitch,
+        thrust=min(thrust, vehicle.max_thrust_n),
+        achieved_acceleration=achieved,
+        limited_axes=~np.isclose(achieved, requested, rtol=0.0, atol=1e-9),
+    )

@@ -1,0 +1,112 @@
+"""The position controller of Fig. 11: virtual target, PID per axis, linearization, yaw law.
+
+Input: a state estimate (position, velocity in {W}, yaw) and a set-point;
+output: the §4.2 attitude/thrust command. The position error vector is
+clipped to ``max_position_error_m`` before the PIDs (the virtual target
+point: a far goal gives a bounded, gentle command); the PIDs give desired
+world accelerations (eq. 9), feedback linearization (eq. 8) turns them into
+roll, pitch and thrust; a proportional law turns the wrapped yaw error into a
+yaw-rate command. An axis whose acceleration was cut by the vehicle's limits
+holds its integral on the next step (anti-windup beyond the PID's own clip).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from quadland.control.config import PositionControlConfig, VehicleLimits
+from quadland.control.linearization import attitude_thrust_for_acceleration
+from quadland.control.pid import PidController
+from quadland.geometry import FloatArray, wrap_angle
+from quadland.messages import AttitudeThrustCommand, StateEstimate
+
+
+def _zero_vector() -> FloatArray:
+    return np.zeros(3)
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """Where the vehicle should be: position (m, {W}), yaw (rad), and the set-point's
+    own velocity (m/s, {W}) used as feed-forward (zero for a fixed point)."""
+
+    position: FloatArray
+    yaw: float
+    velocity: FloatArray = field(default_factory=_zero_vector)
+
+
+def virtual_target(position: ArrayLike, goal: ArrayLike, max_error: float) -> FloatArray:
+    """The point at most ``max_error`` (m) from ``position`` on the way to ``goal`` (m, {W})."""
+    position = np.asarray(position, dtype=float)
+    error = np.asarray(goal, dtype=float) - position
+    length = float(np.linalg.norm(error))
+    if length > max_error:
+        error = error * (max_error / length)
+    return position + error
+
+
+def yaw_rate_command(yaw: float, desired_yaw: float, gain: float, max_rate: float) -> float:
+    """Proportional yaw law: gain (1/s) times the yaw error wrapped to [−π, π), clipped (rad/s)."""
+    rate = gain * float(wrap_angle(desired_yaw - yaw))
+    return float(np.clip(rate, -max_rate, max_rate))
+
+
+class PositionController:
+    """Set-point control of position and yaw with ground truth or an estimate as feedback."""
+
+    def __init__(self, config: PositionControlConfig, vehicle: VehicleLimits) -> None:
+        self.config = config
+        self.vehicle = vehicle
+        self.axes = (
+            PidController(config.x),
+            PidController(config.y),
+            PidController(config.z),
+        )
+        self._axis_limited = np.zeros(3, dtype=bool)
+        #: Thrust of the latest command, N (hover thrust before the first one).
+        self.last_thrust = vehicle.hover_thrust_n
+
+    def reset(self) -> None:
+        """Forget integrals and saturation (call before a take-off)."""
+        for axis in self.axes:
+            axis.reset()
+        self._axis_limited[:] = False
+        self.last_thrust = self.vehicle.hover_thrust_n
+
+    def command(
+        self, t: float, dt: float, estimate: StateEstimate, setpoint: Setpoint
+    ) -> AttitudeThrustCommand:
+        """The command at time t (s), dt (s) after the previous one, that drives the
+        estimated state to the set-point."""
+        position = np.asarray(estimate.position, dtype=float)
+        velocity = np.asarray(estimate.velocity, dtype=float)
+        target = virtual_target(position, setpoint.position, self.config.max_position_error_m)
+        acceleration = np.array(
+            [
+                axis.update(
+                    setpoint=target[i],
+                    measurement=position[i],
+                    measurement_rate=velocity[i],
+                    dt=dt,
+                    setpoint_rate=float(setpoint.velocity[i]),
+                    hold_integral=bool(self._axis_limited[i]),
+                ).output
+                for i, axis in enumerate(self.axes)
+            ]
+        )
+        yaw = estimate.attitude.yaw
+        linearized = attitude_thrust_for_acceleration(acceleration, yaw, self.vehicle)
+        self._axis_limited = linearized.limited_axes
+        self.last_thrust = linearized.thrust
+        return AttitudeThrustCommand(
+            t=t,
+            roll=linearized.roll,
+            pitch=linearized.pitch,
+            yaw_rate=yaw_rate_command(
+                yaw, setpoint.yaw, self.config.yaw_kp, self.vehicle.max_yaw_rate_radps
+            ),
+            thrust=linearized.thrust,
+        )

@@ -1,0 +1,45 @@
+# Controller parameters of a Crazyflie 2.x carrying a 4.7 g analog camera.
+# SI units throughout (m, s, rad, N, kg). Copy this file and edit it to fly
+# another vehicle: `quadland` reads every controller constant from here.
+
+vehicle:
+  mass_kg: 0.032
+  gravity_mps2: 9.81
+  max_thrust_n: 0.58              # all four motors at full power
+  max_tilt_rad: 0.35              # 20° total tilt
+  max_yaw_rate_radps: 1.5
+  min_vertical_acceleration_mps2: 2.0
+  rest_height_m: 0.02             # CG above the ground when standing on its legs
+
+position:                         # eq. 9 per axis, outputs in m/s²
+  x: {kp: 8.0, ki: 2.0, kd: 5.0, integral_limit: 1.0, output_limit: 4.0}
+  y: {kp: 8.0, ki: 2.0, kd: 5.0, integral_limit: 1.0, output_limit: 4.0}
+  z: {kp: 12.0, ki: 4.0, kd: 7.0, integral_limit: 2.0, output_limit: 6.0}
+  max_position_error_m: 1.0       # virtual target point (the original clipped to 1 m)
+  yaw_kp: 1.0                     # yaw rate per yaw error, 1/s
+
+manoeuvres:
+  take_off:
+    initial_fraction: 0.6         # of hover thrust (the original code; the text says 0.8)
+    ramp_per_s: 0.3               # of hover thrust per second (the text says 0.2)
+    max_fraction: 1.4
+    success_height_m: 0.1
+    timeout_s: 5.0
+    hover_height_m: 0.8
+  soft_land:                      # Algorithm 1
+    descent_speed_mps: 0.2
+    z_min_m: 0.03                 # cut thrust below this height above rest
+    r_min_m: 0.01                 # cone radius at z_min: R(z) = z·r_min/z_min
+    r_max_m: 0.1                  # start descending within 0.1 m at any height
+    cut_thrust_fraction: 0.9      # of the last closed-loop thrust, open loop
+    cut_ramp_per_s: 0.5           # then falling by this fraction per second
+  hard_land_thrust_fraction: 0.85 # of hover thrust, open loop
+  touchdown:
+    accel_spike_mps2: 12.75       # IMU z specific force on contact
+    height_m: 0.01                # height above rest that counts as landed
+  waypoint_tolerance_m: 0.1
+  target_lost_after_s: 0.5
+
+estimate:
+  max_position_variance_m2: 1.0
+  max_age_s: 0.1
