@@ -38,6 +38,7 @@ import logging
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 from scipy.linalg import expm
 
@@ -186,9 +187,10 @@ class Quadrotor:
 
     State: CG position and velocity in {W} (m, m/s), R_WB, body angular
     velocity ω in {B} (rad/s), the rotors' actual collective thrust (N) and
-    the time t (s). A start with the feet at or below the floor (e.g.
-    ``position=(x, y, 0)``) rests the vehicle on the floor, level, at
-    equilibrium. ``wind`` (optional) gives the air velocity that drag acts on.
+    the time t (s). Initial ``rotation`` is R_WB (default level, yaw 0). A start
+    with the feet at or below the floor (e.g. ``position=(x, y, 0)``) rests the
+    vehicle on the floor, level with the given yaw, at equilibrium. ``wind``
+    (optional) gives the air velocity that drag acts on.
     """
 
     __slots__ = (
@@ -214,9 +216,9 @@ class Quadrotor:
         self,
         config: VehicleConfig | None = None,
         *,
-        position: Vector3 = (0.0, 0.0, 0.0),
-        velocity: Vector3 = (0.0, 0.0, 0.0),
-        yaw: float = 0.0,
+        position: ArrayLike = (0.0, 0.0, 0.0),
+        velocity: ArrayLike = (0.0, 0.0, 0.0),
+        rotation: ArrayLike | None = None,
         thrust: float = 0.0,
         t: float = 0.0,
         wind: Wind | None = None,
@@ -225,25 +227,30 @@ class Quadrotor:
         self.t = float(t)
         self._wind = wind
         self._inverse_mass = 1.0 / self.config.mass
-        self._rotation: tuple[float, ...] = tuple(euler_to_matrix(0.0, 0.0, yaw).ravel().tolist())
+        rotation = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
+        self._rotation: tuple[float, ...] = _orthonormalised(tuple(rotation.ravel().tolist()))
         self._omega: Vector3 = (0.0, 0.0, 0.0)
         self._thrust = _clamp(float(thrust), self.config.min_thrust, self.config.max_thrust)
         self._coefficients_dt = -1.0
         self._coefficients = (0.0, 0.0, 0.0, 0.0)
         self._steps = 0
         self._bad_command_logged = False
-        x, y, z = (float(v) for v in position)
-        if z <= self.config.leg_height:
+        x, y, z = np.asarray(position, dtype=float).reshape(3).tolist()
+        if z <= self._feet_depth(self._rotation):
             self._rest_on_floor(x, y)
         else:
             self._position: Vector3 = (x, y, z)
-            self._velocity: Vector3 = tuple(float(v) for v in velocity)  # type: ignore[assignment]
+            vx, vy, vz = np.asarray(velocity, dtype=float).reshape(3).tolist()
+            self._velocity: Vector3 = (vx, vy, vz)
             self._contact = False
             self._set_free_flight_acceleration()
 
     def _rest_on_floor(self, x: float, y: float) -> None:
-        """Level, still, with the legs compressed by the weight the rotors don't carry."""
+        """Level (keeping the yaw), still, legs compressed by the weight the rotors don't carry."""
         cfg = self.config
+        r11, _, _, r21, *_ = self._rotation
+        yaw = math.atan2(r21, r11)
+        self._rotation = tuple(euler_to_matrix(0.0, 0.0, yaw).ravel().tolist())
         gain = ground_effect_gain(cfg.leg_height, cfg.rotor_radius, cfg.ground_effect_max_gain)
         normal_force = max(cfg.hover_thrust - gain * self._thrust, 0.0)
         compression = min(normal_force / cfg.contact_stiffness, cfg.max_leg_compression)
@@ -359,9 +366,13 @@ class Quadrotor:
         )
 
     # ------------------------------------------------------------------- step
-    def _sanitised(self, command: AttitudeThrustCommand) -> tuple[float, float, float, float]:
-        """The command within the vehicle's limits; non-finite commands mean level and idle."""
+    def _sanitised(
+        self, command: AttitudeThrustCommand | None
+    ) -> tuple[float, float, float, float]:
+        """The command within the vehicle's limits; no command or a non-finite one: level, idle."""
         cfg = self.config
+        if command is None:
+            return 0.0, 0.0, 0.0, cfg.min_thrust
         roll, pitch, yaw_rate, thrust = (
             command.roll,
             command.pitch,
@@ -386,8 +397,11 @@ class Quadrotor:
             _clamp(thrust, cfg.min_thrust, cfg.max_thrust),
         )
 
-    def step(self, command: AttitudeThrustCommand, dt: float) -> None:
-        """Advance the vehicle by dt seconds under ``command`` (held over the step)."""
+    def step(self, command: AttitudeThrustCommand | None, dt: float) -> None:
+        """Advance the vehicle by dt seconds under ``command`` (held over the step).
+
+        ``None`` (no command yet) holds the vehicle level with the motors at minimum thrust.
+        """
         if not dt > 0.0:
             logger.warning("ignored a step of non-positive duration %r s", dt)
             return

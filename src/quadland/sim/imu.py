@@ -14,7 +14,8 @@ Error models (units per field in :class:`ImuConfig`):
   configurable; time constant 0 gives white noise).
 * downward range (like the ToF sensor of a Crazyflie flow deck, off by
   default): the distance along −z_B from the body origin to the floor z = 0,
-  plus white noise; NaN beyond its range or when it does not point down.
+  plus white noise, at its own rate; NaN beyond its range or when it does not
+  point down.
 
 Every draw goes through the numpy Generator given to :class:`Imu`.
 """
@@ -34,6 +35,8 @@ from quadland.sim.wind import GaussMarkovProcess, Vector3
 
 #: IMU samples whose errors are drawn at once.
 _ERROR_BLOCK = 1024
+#: Slack when comparing sample times, s (float rounding of t = k·dt).
+_TIME_TOLERANCE = 1e-9
 
 
 class RangeSensorConfig(StrictModel):
@@ -103,7 +106,15 @@ class ImuConfig(StrictModel):
 class Imu:
     """Gyro, accelerometer, attitude output and (optional) range sensor of a vehicle."""
 
-    __slots__ = ("_attitude_error", "_bias", "_errors", "_next_row", "_rng", "config")
+    __slots__ = (
+        "_attitude_error",
+        "_bias",
+        "_errors",
+        "_next_range_t",
+        "_next_row",
+        "_rng",
+        "config",
+    )
 
     def __init__(self, config: ImuConfig | None, rng: np.random.Generator) -> None:
         self.config = config or ImuConfig()
@@ -112,6 +123,7 @@ class Imu:
         self._bias = np.array([*self.config.gyro_initial_bias, *self.config.accel_initial_bias])
         self._errors = np.empty((0, 6))
         self._next_row = 0
+        self._next_range_t: float | None = None
         cfg = self.config
         self._attitude_error = GaussMarkovProcess(
             (cfg.roll_pitch_noise_std, cfg.roll_pitch_noise_std, cfg.yaw_noise_std),
@@ -167,11 +179,21 @@ class Imu:
             yaw=float(wrap_angle(yaw + bias_yaw + noise_yaw)),
         )
 
-    def range(self, truth: GroundTruth, t: float) -> RangeSample:
-        """Downward range reading at time t (s), m; NaN out of range or when disabled."""
+    def range(self, truth: GroundTruth, t: float) -> RangeSample | None:
+        """The downward range reading due at time t (s), if any.
+
+        None when the sensor is disabled or its next reading (at
+        ``range_sensor.rate_hz``) is not due yet, so it may be asked at every
+        IMU sample. The distance is in m, NaN when out of range.
+        """
         sensor = self.config.range_sensor
         if not sensor.enabled:
-            return RangeSample(t=t, distance=math.nan)
+            return None
+        if self._next_range_t is not None and t < self._next_range_t - _TIME_TOLERANCE:
+            return None
+        period = 1.0 / sensor.rate_hz
+        late = self._next_range_t is None or t - self._next_range_t >= period
+        self._next_range_t = (t if late else self._next_range_t) + period
         height = float(truth.position[2])
         # Ray p − s·z_B meets z = 0 at s = z / (z_B · e_z).
         down_component = float(truth.rotation[2, 2])
