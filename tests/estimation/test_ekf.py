@@ -1,0 +1,296 @@
+"""The EKF against closed-form answers: rest, constant acceleration, bias, replay, gate, NaN."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+from ekf_streams import fix, imu_reading
+
+from quadland.errors import QuadlandError
+from quadland.estimation.config import EkfConfig
+from quadland.estimation.ekf import Ekf, EstimationInputError
+from quadland.geometry import euler_to_matrix
+from quadland.messages import Attitude, FlowVelocity, ImuSample, LandmarkFix, RangeSample
+
+ROLL, PITCH, YAW = 0.05, -0.08, 0.7
+
+
+def static_filter(config: EkfConfig, p0, std: float = 0.01, yaw: float | None = None) -> Ekf:
+    """A filter initialised at rest at p0 by one fix at t = 0."""
+    ekf = Ekf(config)
+    ekf.predict(*imu_reading(0.0, np.zeros(3), ROLL, PITCH, YAW))
+    record = ekf.update(fix(0.0, p0, std=std, yaw=yaw))
+    assert record.status == "initialised"
+    return ekf
+
+
+def test_static_vehicle_stays_put_and_covariance_grows_as_closed_form():
+    config = EkfConfig(accel_bias_random_walk=0.0, yaw_offset_random_walk=0.0)
+    p0 = np.array([0.3, -0.2, 1.1])
+    ekf = static_filter(config, p0, std=0.02)
+    rng = np.random.default_rng(1)
+    t = 0.0
+    for _ in range(1000):  # jittered IMU periods: the discretisation must compose exactly
+        t += 0.002 * (1.0 + 0.5 * rng.uniform(-1.0, 1.0))
+        ekf.predict(*imu_reading(t, np.zeros(3), ROLL, PITCH, YAW))
+    np.testing.assert_allclose(ekf.state[:3], p0, atol=1e-12)
+    np.testing.assert_allclose(ekf.state[3:6], 0.0, atol=1e-12)
+    q = config.accel_noise_density**2
+    sp2, sv2, sb2 = 0.02**2, config.initial_velocity_std**2, config.initial_accel_bias_std**2
+    expected_pp = sp2 + sv2 * t**2 + sb2 * t**4 / 4.0 + q * t**3 / 3.0
+    expected_pv = sv2 * t + sb2 * t**3 / 2.0 + q * t**2 / 2.0
+    expected_vv = sv2 + sb2 * t**2 + q * t
+    P = ekf.covariance
+    np.testing.assert_allclose(P[:3, :3], expected_pp * np.eye(3), rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(P[:3, 3:6], expected_pv * np.eye(3), rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(P[3:6, 3:6], expected_vv * np.eye(3), rtol=1e-9, atol=1e-15)
+
+
+def test_constant_acceleration_follows_p0_v0t_at2():
+    config = EkfConfig()
+    p0, v0 = np.array([0.0, 0.5, 1.0]), np.array([0.3, -0.1, 0.05])
+    acceleration = np.array([0.2, -0.15, 0.1])
+    ekf = static_filter(config, p0, yaw=YAW)
+    # A near-exact metric flow reading sets the initial velocity (yaw pinned by the fix).
+    rotation_t = euler_to_matrix(ROLL, PITCH, YAW).T
+    flow = FlowVelocity(0.0, rotation_t @ v0, rotation_t @ v0, np.eye(3) * 1e-14, 50, 50)
+    assert ekf.update(flow).status == "accepted"
+    np.testing.assert_allclose(ekf.state[3:6], v0, atol=1e-9)
+    for k in range(1, 1501):
+        ekf.predict(*imu_reading(k * 0.002, acceleration, ROLL, PITCH, YAW))
+    t = 1500 * 0.002
+    np.testing.assert_allclose(ekf.state[:3], p0 + v0 * t + 0.5 * acceleration * t**2, atol=1e-8)
+    np.testing.assert_allclose(ekf.state[3:6], v0 + acceleration * t, atol=1e-8)
+
+
+def test_pure_accelerometer_bias_is_learned_from_position_fixes():
+    rng = np.random.default_rng(2)
+    bias = np.array([0.12, -0.08, 0.15])
+    p0 = np.array([0.0, 0.0, 1.0])
+    ekf = Ekf(EkfConfig())
+    for k in range(0, 10001):  # 20 s at 500 Hz, yawing so the body bias turns in {W}
+        t = k * 0.002
+        yaw = 0.3 * t
+        ekf.predict(*imu_reading(t, np.zeros(3), 0.0, 0.0, yaw, bias_body=bias))
+        if k % 50 == 0:
+            ekf.update(fix(t, p0 + rng.normal(0.0, 0.005, 3), std=0.005, yaw=yaw))
+    np.testing.assert_allclose(ekf.state[6:9], bias, atol=0.01)
+    np.testing.assert_allclose(ekf.state[:3], p0, atol=0.01)
+    assert np.all(np.sqrt(np.diag(ekf.covariance)[6:9]) < 0.02)
+
+
+def test_late_and_out_of_order_measurements_equal_the_in_order_result():
+    rng = np.random.default_rng(3)
+    config = EkfConfig(history_samples=100)
+    imu_times = np.cumsum(np.full(1200, 0.005))  # 6 s at 200 Hz
+    imu = [
+        imu_reading(
+            t,
+            np.array([0.3 * math.sin(t), 0.2 * math.cos(2 * t), 0.1 * math.sin(3 * t)]),
+            0.05 * math.sin(t),
+            0.04 * math.cos(t),
+            0.2 * t,
+        )
+        for t in imu_times
+    ]
+    imu = [(ImuSample(s.t, s.gyro, s.accel + rng.normal(0, 0.05, 3)), a) for s, a in imu]
+    measurements: list = []
+    for t in np.arange(0.1, 5.5, 0.1) + rng.uniform(0, 0.05, 54):
+        measurements.append(fix(t, rng.normal([0, 0, 1], 0.05), std=0.02, yaw=0.2 * t))
+    measurements[20] = fix(measurements[20].t, np.array([1.5, 0.0, 1.0]), std=0.02)  # outlier
+    for t in np.arange(0.05, 5.5, 1 / 30) + rng.uniform(0, 0.01, 164):
+        v_over_d = rng.normal(0.0, 0.2, 3)
+        measurements.append(FlowVelocity(t, None, v_over_d, np.eye(3) * 0.01, 60, 50))
+    for t in np.arange(0.02, 5.5, 0.1):
+        measurements.append(RangeSample(t, 1.0 + rng.normal(0, 0.02)))
+
+    def run(delays: np.ndarray) -> tuple[Ekf, list]:
+        ekf = Ekf(config)
+        events = [(sample.t, 0, k, (sample, att)) for k, (sample, att) in enumerate(imu)]
+        events += [
+            (m.t + d, 1, k, m) for k, (m, d) in enumerate(zip(measurements, delays, strict=True))
+        ]
+        records = [None] * len(measurements)
+        for _, is_measurement, k, payload in sorted(events, key=lambda e: (e[0], e[1])):
+            if is_measurement:
+                records[k] = ekf.update(payload)
+            else:
+                ekf.predict(*payload)
+        return ekf, records
+
+    in_order, in_order_records = run(np.zeros(len(measurements)))
+    late, late_records = run(rng.uniform(0.0, 0.3, len(measurements)))
+    assert in_order.counts["landmark.rejected"] >= 1
+    assert late.counts == in_order.counts
+    assert [r.status for r in late_records] == [r.status for r in in_order_records]
+    np.testing.assert_allclose(late.state, in_order.state, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(late.covariance, in_order.covariance, rtol=0, atol=1e-12)
+
+
+def test_measurement_older_than_the_history_is_stale_and_ignored():
+    ekf = static_filter(EkfConfig(history_samples=10), [0.0, 0.0, 1.0])
+    for k in range(1, 30):
+        ekf.predict(*imu_reading(k * 0.002, np.zeros(3), ROLL, PITCH, YAW))
+    before = ekf.state
+    record = ekf.update(fix(0.01, [1.0, 1.0, 1.0]))
+    assert record.status == "stale"
+    np.testing.assert_array_equal(ekf.state, before)
+
+
+def _settled_filter() -> Ekf:
+    ekf = Ekf(EkfConfig())
+    rng = np.random.default_rng(4)
+    for k in range(0, 2501):
+        t = k * 0.002
+        ekf.predict(*imu_reading(t, np.zeros(3), 0.0, 0.0, 0.0))
+        if k % 50 == 0:
+            ekf.update(fix(t, rng.normal([0, 0, 1], 0.01), std=0.01, yaw=0.0))
+    return ekf
+
+
+def test_gate_rejects_1m_outliers_and_accepts_in_distribution_fixes():
+    ekf = _settled_filter()
+    rng = np.random.default_rng(5)
+    t = ekf.time
+    innovation_covariance = ekf.covariance[:3, :3] + np.eye(3) * 0.01**2
+    accepted = 0
+    for _ in range(200):
+        trial = copy.deepcopy(ekf)
+        position = rng.multivariate_normal(ekf.state[:3], innovation_covariance)
+        accepted += trial.update(fix(t, position)).status == "accepted"
+    assert accepted >= 196  # the gate passes 99.9% of in-distribution fixes
+    for _ in range(20):
+        trial = copy.deepcopy(ekf)
+        direction = rng.normal(size=3)
+        position = ekf.state[:3] + direction / np.linalg.norm(direction)
+        assert trial.update(fix(t, position)).status == "rejected"
+        np.testing.assert_array_equal(trial.state, ekf.state)
+        assert trial.counts["landmark.rejected"] == 1
+
+
+def test_consistent_rejections_reinitialise_and_random_ones_do_not():
+    ekf = _settled_filter()
+    rng = np.random.default_rng(6)
+    false_fixes = copy.deepcopy(ekf)
+    moved = np.array([0.5, -0.3, 1.0])  # the landmark was moved by (0.5, −0.3, 0)
+    statuses = []
+    for _ in range(7):
+        t = ekf.time + 0.002
+        ekf.predict(*imu_reading(t, np.zeros(3), 0.0, 0.0, 0.0))
+        statuses.append(ekf.update(fix(t, moved + rng.normal(0, 0.01, 3))).status)
+    assert statuses[:4] == ["rejected"] * 4
+    assert statuses[4] == "reinitialised"
+    assert statuses[5:] == ["accepted", "accepted"]
+    np.testing.assert_allclose(ekf.state[:3], moved, atol=0.03)
+    for _ in range(30):
+        t = false_fixes.time + 0.05
+        false_fixes.predict(*imu_reading(t, np.zeros(3), 0.0, 0.0, 0.0))
+        direction = rng.normal(size=3)
+        offset = rng.uniform(0.5, 2.0) * direction / np.linalg.norm(direction)
+        assert false_fixes.update(fix(t, np.array([0, 0, 1.0]) + offset)).status == "rejected"
+    assert false_fixes.counts.get("landmark.reinitialised", 0) == 0
+
+
+BAD_INPUTS = {
+    "nan accel": ("predict", ImuSample(10.0, np.zeros(3), np.array([0, np.nan, 9.81]))),
+    "inf attitude": ("predict", Attitude(10.0, math.inf, 0.0, 0.0)),
+    "time backwards": ("predict", ImuSample(1.0, np.zeros(3), np.array([0, 0, 9.81]))),
+    "nan fix": ("update", fix(4.9, [np.nan, 0.0, 1.0])),
+    "inf fix yaw": ("update", fix(4.9, [0.0, 0.0, 1.0], yaw=math.inf)),
+    "bad covariance": (
+        "update",
+        LandmarkFix(4.9, np.array([0, 0, 1.0]), None, -np.eye(4), "test"),
+    ),
+    "nan flow": ("update", FlowVelocity(4.9, None, np.array([0, np.nan, 0]), np.eye(3), 9, 9)),
+    "inf range": ("update", RangeSample(4.9, math.inf)),
+    "not a measurement": ("update", Attitude(4.9, 0.0, 0.0, 0.0)),
+}
+
+
+@pytest.mark.parametrize("name", BAD_INPUTS)
+def test_non_finite_or_malformed_inputs_are_refused_without_changing_the_state(name):
+    ekf = _settled_filter()
+    kind, bad = BAD_INPUTS[name]
+    before_state, before_covariance, before_time = ekf.state, ekf.covariance, ekf.time
+    good_imu, good_attitude = imu_reading(10.0, np.zeros(3), 0.0, 0.0, 0.0)
+    if kind == "predict":
+        args = (bad, good_attitude) if isinstance(bad, ImuSample) else (good_imu, bad)
+        with pytest.raises(EstimationInputError) as raised:
+            ekf.predict(*args)
+        assert not ekf.try_predict(*args)
+    else:
+        with pytest.raises(EstimationInputError) as raised:
+            ekf.update(bad)
+        assert ekf.try_update(bad) is None
+    assert isinstance(raised.value, QuadlandError)
+    assert "\n" not in str(raised.value)
+    assert ekf.counts["refused"] == 1
+    np.testing.assert_array_equal(ekf.state, before_state)
+    np.testing.assert_array_equal(ekf.covariance, before_covariance)
+    assert ekf.time == before_time
+
+
+def test_nan_range_means_out_of_range_and_is_skipped():
+    ekf = _settled_filter()
+    record = ekf.update(RangeSample(ekf.time, math.nan))
+    assert record.status == "skipped"
+
+
+def test_height_over_flow_needs_a_known_height_before_the_first_fix():
+    ekf = Ekf(EkfConfig())
+    ekf.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, 0.0))
+    flow = FlowVelocity(0.0, None, np.array([0.1, 0.0, 0.0]), np.eye(3) * 1e-4, 50, 40)
+    assert ekf.update(flow).status == "skipped"
+    for k in range(1, 20):
+        ekf.predict(*imu_reading(k * 0.002, np.zeros(3), 0.0, 0.0, 0.0))
+        ekf.update(RangeSample(k * 0.002, 0.8))
+    assert abs(ekf.state[2] - 0.8) < 0.01
+    flow = FlowVelocity(ekf.time, None, np.array([0.1, 0.0, 0.0]), np.eye(3) * 1e-4, 50, 40)
+    assert ekf.update(flow).status == "accepted"
+    assert ekf.state[3] == pytest.approx(0.08, abs=0.01)
+    assert not ekf.quality().valid and not ekf.quality().initialised
+    assert not ekf.estimate().valid
+
+
+def test_quality_verdict_follows_the_thresholds():
+    ekf = _settled_filter()
+    quality = ekf.quality()
+    assert quality.valid and quality.fresh and quality.position_variance_ok and quality.height_ok
+    assert ekf.estimate().valid
+    for _ in range(59):  # 0.118 s without a measurement
+        ekf.predict(*imu_reading(ekf.time + 0.002, np.zeros(3), 0.0, 0.0, 0.0))
+    assert not ekf.quality().fresh and not ekf.quality().valid
+    loose = Ekf(EkfConfig(quality={"max_measurement_age": 1.0}))
+    loose.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, 0.0))
+    loose.update(fix(0.0, [0.0, 0.0, 0.03], std=0.05))  # z − σz < 0: too close to call
+    assert loose.quality().position_variance_ok and not loose.quality().height_ok
+    loose.update(fix(0.0, [0.0, 0.0, 0.03], std=0.005))
+    assert loose.quality().valid
+    loose = Ekf(EkfConfig(quality={"max_position_variance": 1e-4}))
+    loose.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, 0.0))
+    loose.update(fix(0.0, [0.0, 0.0, 1.0], std=0.02))
+    assert not loose.quality().position_variance_ok
+
+
+def test_fix_of_the_camera_is_moved_to_the_body_through_the_lever_arm():
+    lever = (0.05, 0.0, -0.02)
+    ekf = Ekf(EkfConfig(camera_translation_body=lever))
+    ekf.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, math.pi / 2))
+    camera_fix = fix(0.0, [1.0, 2.0, 1.0], yaw=math.pi / 2)
+    camera_fix = LandmarkFix(
+        0.0, camera_fix.position, math.pi / 2, camera_fix.covariance, "t", "camera"
+    )
+    ekf.update(camera_fix)
+    np.testing.assert_allclose(ekf.state[:3], [1.0, 2.0 - 0.05, 1.02], atol=1e-12)
+
+
+def test_yaw_is_relative_to_the_landmark_once_seen():
+    ekf = Ekf(EkfConfig())
+    autopilot_yaw = 0.4
+    ekf.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, autopilot_yaw))
+    ekf.update(fix(0.0, [0.0, 0.0, 1.0], yaw=-0.3))
+    assert ekf.estimate().attitude.yaw == pytest.approx(-0.3)
+    assert ekf.state[9] == pytest.approx(-0.7)
