@@ -289,6 +289,13 @@ def test_missing_or_non_finite_command_levels_and_idles() -> None:
     assert np.all(np.isfinite(vehicle.ground_truth().position))
 
 
+def test_initial_rotation_must_be_a_rotation() -> None:
+    with pytest.raises(ValueError, match="rotation matrix"):
+        Quadrotor(rotation=np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(ValueError, match="rotation matrix"):
+        Quadrotor(rotation=2 * np.eye(3))
+
+
 def test_ground_truth_stamps_the_given_time_and_is_a_copy() -> None:
     vehicle = Quadrotor(position=(0.0, 0.0, 1.0))
     fly(vehicle, command(), 0.01)

@@ -200,6 +200,7 @@ class Quadrotor:
         "_coefficients_dt",
         "_contact",
         "_inverse_mass",
+        "_max_torque",
         "_omega",
         "_position",
         "_rotation",
@@ -228,6 +229,13 @@ class Quadrotor:
         self._wind = wind
         self._inverse_mass = 1.0 / self.config.mass
         rotation = np.eye(3) if rotation is None else np.asarray(rotation, dtype=float)
+        if (
+            rotation.shape != (3, 3)
+            or not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6)
+            or np.linalg.det(rotation) < 0.0
+        ):
+            raise ValueError(f"initial rotation must be a 3×3 rotation matrix, got {rotation}")
+        self._max_torque = self.config.max_torque
         self._rotation: tuple[float, ...] = _orthonormalised(tuple(rotation.ravel().tolist()))
         self._omega: Vector3 = (0.0, 0.0, 0.0)
         self._thrust = _clamp(float(thrust), self.config.min_thrust, self.config.max_thrust)
@@ -337,11 +345,12 @@ class Quadrotor:
         """How far below the CG the lowest foot is, m, for attitude R_WB.
 
         Feet at (±a/√2, ±a/√2, −h) in {B}: the lowest has world z offset
-        −h·r33 − (a/√2)(|r31| + |r32|).
+        −h·r33 − (a/√2)(|r31| + |r32|). Upside down (r33 < 0) the frame is taken
+        as symmetric, so no orientation puts any part through the floor.
         """
         cfg = self.config
         r31, r32, r33 = rotation[6], rotation[7], rotation[8]
-        return cfg.leg_height * r33 + cfg.arm_length * math.sqrt(0.5) * (abs(r31) + abs(r32))
+        return cfg.leg_height * abs(r33) + cfg.arm_length * math.sqrt(0.5) * (abs(r31) + abs(r32))
 
     def specific_force_body(self) -> FloatArray:
         """Specific force (acceleration minus gravity) in {B} over the last step, m/s².
@@ -461,7 +470,7 @@ class Quadrotor:
 
         # Torque the autopilot asks for, limited by the rotors; rigid-body Euler equations.
         jx, jy, jz = cfg.inertia
-        tx_max, ty_max, tz_max = cfg.max_torque
+        tx_max, ty_max, tz_max = self._max_torque
         gyro_x = (jz - jy) * q * r
         gyro_y = (jx - jz) * r * p
         gyro_z = (jy - jx) * p * q
