@@ -154,6 +154,18 @@ def _draw_h(canvas: _Canvas, center: tuple[float, float], scale: float, color: i
     )
 
 
+def modified_h_area_centroid() -> tuple[float, float]:
+    """Area and centroid height of the modified H at scale 1 (units of S², S).
+
+    The H's bounding box is centered on the marker; the raised bar moves the
+    area centroid up (+y) by the returned amount.
+    """
+    inner, outer = H_LEG_X
+    legs = 2.0 * (outer - inner) * 2.0 * H_HALF_HEIGHT
+    bar = 2.0 * inner * (H_BAR_Y[1] - H_BAR_Y[0])
+    return legs + bar, bar * 0.5 * (H_BAR_Y[0] + H_BAR_Y[1]) / (legs + bar)
+
+
 def _draw_modified_h(canvas: _Canvas) -> None:
     _draw_h(canvas, (0.0, 0.0), 1.0, _BLACK)
 
@@ -173,9 +185,9 @@ def nested_key_angles(level: int) -> NDArray[np.float64]:
     return np.pi / 2.0 + offsets
 
 
-def _draw_nested(canvas: _Canvas) -> None:
+def _draw_nested(canvas: _Canvas, first_level: int = 0) -> None:
     scale = 1.0
-    for level in range(NESTED_LEVELS):
+    for level in range(first_level, NESTED_LEVELS):
         canvas.disc((0.0, 0.0), NESTED_DISC_RADIUS * scale, _BLACK)
         canvas.disc((0.0, 0.0), NESTED_WINDOW_RADIUS * scale, _WHITE)
         for angle in nested_key_angles(level):
@@ -215,6 +227,25 @@ def _average_down(image: NDArray[np.uint8], factor: int) -> NDArray[np.uint8]:
     return np.round(blocks).astype(np.uint8)
 
 
+def _check_pixels(pixels: int) -> int:
+    if pixels < 8:
+        raise QuadlandError(f"marker image needs at least 8 pixels per side, got {pixels}")
+    return max(1, min(_SUPERSAMPLE, _MAX_CANVAS // pixels))
+
+
+def nested_level_image(level: int, pixels: int) -> NDArray[np.uint8]:
+    """Level ``level`` of the nested design alone (with its inner levels), at full extent.
+
+    Its extent is the nested marker's outer size times NESTED_RATIO**level.
+    """
+    if not 0 <= level < NESTED_LEVELS:
+        raise QuadlandError(f"nested level {level} does not exist (0–{NESTED_LEVELS - 1})")
+    factor = _check_pixels(pixels)
+    canvas = _Canvas(pixels * factor)
+    _draw_nested(canvas, level)
+    return _average_down(canvas.image, factor)
+
+
 def marker_image(design: str, pixels: int) -> NDArray[np.uint8]:
     """The marker as a ``pixels`` × ``pixels`` uint8 image (0 black, 255 white).
 
@@ -222,9 +253,7 @@ def marker_image(design: str, pixels: int) -> NDArray[np.uint8]:
     top edge (toward +y of {L}). Edges are anti-aliased (area coverage).
     """
     spec = parse_design(design)
-    if pixels < 8:
-        raise QuadlandError(f"marker image needs at least 8 pixels per side, got {pixels}")
-    factor = max(1, min(_SUPERSAMPLE, _MAX_CANVAS // pixels))
+    factor = _check_pixels(pixels)
     side = pixels * factor
     if spec.name == "apriltag":
         cells = apriltag_cells(spec.tag_id)
@@ -241,6 +270,8 @@ __all__ = [
     "MarkerDesign",
     "apriltag_cells",
     "marker_image",
+    "modified_h_area_centroid",
     "nested_key_angles",
+    "nested_level_image",
     "parse_design",
 ]

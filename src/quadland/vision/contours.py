@@ -1,0 +1,164 @@
+"""Contour geometry: sub-pixel edges, undistortion and de-rotation to a level camera.
+
+Contours come from ``cv2.findContours`` on the binary image as integer pixel
+centers on the dark side of an edge. :func:`refine_edges` moves each point
+along the contour normal to where the gray profile crosses its local mid
+level, which removes the half-pixel shrink of pixel contours and is what
+makes a blob's size (and so the height) unbiased.
+
+The *level camera* {V} is a virtual camera looking straight down
+(R_WV = Rz(ψ)·R_BC_DOWNWARD) at the real camera's optical center: its image
+is the real image de-rotated by the IMU roll and pitch (DESIGN.md §5). Points
+are mapped through normalised coordinates, so no intrinsics are involved:
+ray_V = R_VB'·R_B'B·R_BC·ray_C with B' the body frame with its roll and pitch
+removed. In {V} a level pad at height h appears as an exact similarity of its
+model. The *pad view* coordinates w = Jᵀ·q (q: level-normalised point, J the
+in-plane part of R_BC_DOWNWARDᵀ) undo the image's mirror, so a pad point p
+(m, in {L}) appears at w = Rz(−ψ)·p/h + w₀: rotation by −ψ, scale 1/h.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from quadland.geometry import R_BC_DOWNWARD, FloatArray
+
+#: Half-length of the gray profile sampled across an edge, px.
+_PROFILE_HALF_PX = 2.0
+_PROFILE_STEP_PX = 0.25
+#: Contour neighbours used for the tangent (± this many points).
+_TANGENT_SPAN = 2
+#: Edges with less gray-level contrast than this are left where they are.
+_MIN_CONTRAST = 12.0
+
+#: In-plane part of R_BC_DOWNWARDᵀ (maps pad-view w to level-normalised q).
+_LEVEL_MIRROR: FloatArray = R_BC_DOWNWARD.T[:2, :2].copy()
+
+
+def contour_normals(points: FloatArray) -> FloatArray:
+    """Unit normals (N, 2) of a closed contour (N, 2) from central differences."""
+    tangent = np.roll(points, -_TANGENT_SPAN, axis=0) - np.roll(points, _TANGENT_SPAN, axis=0)
+    length = np.linalg.norm(tangent, axis=1, keepdims=True)
+    tangent = tangent / np.where(length > 0, length, 1.0)
+    return np.column_stack([-tangent[:, 1], tangent[:, 0]])
+
+
+def refine_edges(
+    gray: NDArray[np.uint8], points: FloatArray, reach_px: float = _PROFILE_HALF_PX
+) -> tuple[FloatArray, float]:
+    """Sub-pixel edge points of a closed pixel contour, and the edge blur width (px).
+
+    For each point the gray profile along the normal (± ``reach_px``, bilinear) is
+    searched for the crossing of its mid level (darkest + brightest)/2 nearest
+    the point. The blur width is the median of contrast / steepest slope (a
+    sharp step gives ≈ 1 px). Points without enough contrast are kept.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if points.shape[0] < 2 * _TANGENT_SPAN + 1:
+        return points, 1.0
+    normals = contour_normals(points)
+    offsets = np.arange(-reach_px, reach_px + 1e-9, _PROFILE_STEP_PX)
+    samples = points[:, None, :] + offsets[None, :, None] * normals[:, None, :]
+    map_x = samples[..., 0].astype(np.float32)
+    map_y = samples[..., 1].astype(np.float32)
+    profile = cv2.remap(
+        gray, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    ).astype(np.float64)
+    low, high = profile.min(axis=1), profile.max(axis=1)
+    contrast = high - low
+    level = 0.5 * (low + high)
+    above = profile >= level[:, None]
+    crossing = above[:, 1:] != above[:, :-1]
+    # Crossing nearest the center of the profile.
+    center = (len(offsets) - 1) / 2.0
+    distance = np.abs(np.arange(len(offsets) - 1) + 0.5 - center)
+    score = np.where(crossing, distance[None, :], np.inf)
+    index = np.argmin(score, axis=1)
+    rows = np.arange(points.shape[0])
+    found = np.isfinite(score[rows, index]) & (contrast >= _MIN_CONTRAST)
+    before, after = profile[rows, index], profile[rows, index + 1]
+    step = after - before
+    fraction = np.where(np.abs(step) > 1e-9, (level - before) / np.where(step == 0, 1, step), 0.5)
+    shift = offsets[index] + np.clip(fraction, 0.0, 1.0) * _PROFILE_STEP_PX
+    refined = points + np.where(found, shift, 0.0)[:, None] * normals
+    slope = np.abs(np.diff(profile, axis=1)).max(axis=1) / _PROFILE_STEP_PX
+    widths = contrast[found] / np.maximum(slope[found], 1e-9)
+    blur = float(np.median(widths)) if widths.size else 1.0
+    return refined, blur
+
+
+def rotation_zyx(roll: float, pitch: float, yaw: float) -> FloatArray:
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll), the same as :func:`quadland.geometry.euler_to_matrix`.
+
+    Written out because it runs several times per frame and scipy's
+    ``Rotation`` costs ~60 µs per call.
+    """
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def tilt_rotation(roll: float, pitch: float) -> FloatArray:
+    """R_B'B: the body's roll and pitch (yaw removed), R = Ry(pitch)·Rx(roll)."""
+    return rotation_zyx(roll, pitch, 0.0)
+
+
+def level_rotation(rotation_body_camera: FloatArray, roll: float, pitch: float) -> FloatArray:
+    """R_VC: rotation taking rays of the real camera into the level camera {V}."""
+    return R_BC_DOWNWARD.T @ tilt_rotation(roll, pitch) @ rotation_body_camera
+
+
+def to_level(normalized: FloatArray, rotation_level_camera: FloatArray) -> FloatArray:
+    """Undistorted normalised points of the real camera (N, 2) → level-normalised (N, 2).
+
+    Rays that point above the level camera's horizon give NaN.
+    """
+    rays = np.column_stack([normalized, np.ones(len(normalized))]) @ rotation_level_camera.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        level = rays[:, :2] / rays[:, 2:3]
+    level[rays[:, 2] <= 1e-9] = np.nan
+    return level
+
+
+def sample_rays(rays: NDArray[np.float32], pixels: FloatArray) -> FloatArray:
+    """Undistorted normalised coordinates at sub-pixel ``pixels`` (N, 2), bilinear in a
+    ray table (H, W, 2) such as ``CameraModel.pixel_rays()``; NaN where the table is."""
+    pixels = np.asarray(pixels, dtype=np.float32).reshape(1, -1, 2)
+    sampled = cv2.remap(
+        rays,
+        pixels[..., 0],
+        pixels[..., 1],
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(float("nan"), float("nan")),
+    )
+    return sampled.reshape(-1, 2).astype(np.float64)
+
+
+def level_to_pad_view(level: FloatArray) -> FloatArray:
+    """Level-normalised q → pad view w = Jᵀ q (removes the camera image's mirror)."""
+    return np.asarray(level, dtype=float) @ _LEVEL_MIRROR  # (Jᵀ q)ᵀ = qᵀ J
+
+
+def pad_view_to_level(pad_view: FloatArray) -> FloatArray:
+    """Inverse of :func:`level_to_pad_view`."""
+    return np.asarray(pad_view, dtype=float) @ _LEVEL_MIRROR.T
+
+
+def polygon_area(points: FloatArray) -> float:
+    """Unsigned area of a closed polygon (N, 2) (shoelace formula, in OpenCV)."""
+    return abs(float(cv2.contourArea(np.asarray(points, dtype=np.float32).reshape(-1, 1, 2))))

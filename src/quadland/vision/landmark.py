@@ -1,0 +1,552 @@
+"""Landmark detection, tracking and pose: the strategies I–IV of thesis §5.3.1.
+
+Pipeline per frame (Fig. 14): partitioned threshold of the frame or of the
+region of interest around the last fix (Algorithm 2), contours with their
+hierarchy, contour points undistorted and de-rotated into the level camera
+by the IMU roll and pitch, descriptors classified against the design's
+model learned from the marker image, sub-pixel edges of the chosen blob,
+then the pose (eq. 12).
+
+Strategies (name → design):
+
+* ``modified_h`` (I): modified H, camera assumed level (no IMU).
+* ``modified_h_imu`` (II): modified H de-rotated by the IMU roll and pitch.
+* ``circle_imu`` (III): circle with IMU; height from the circle's size, the
+  IMU's yaw for the offset, no yaw measured.
+* ``proposed_imu`` (IV): the proposed marker; the disc gives translation and
+  height, the white H inside gives yaw.
+* ``nested_imu``: the nested design; the largest fully visible level is used.
+
+A tracker searches the whole frame until a candidate passes the strict test,
+then locks onto a region of interest around it (half-size max(30, 2r) px,
+threshold in 2×2 blocks) and accepts looser matches that agree with the last
+blob; on loss it searches the whole frame again in the same call. A fix that
+implies a speed above ``max_speed_mps`` since the last one is rejected.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import Field
+
+from quadland.camera import CameraModel
+from quadland.config import StrictModel
+from quadland.errors import QuadlandError
+from quadland.geometry import FloatArray
+from quadland.markers import (
+    DISC_RADIUS,
+    NESTED_DISC_RADIUS,
+    NESTED_LEVELS,
+    NESTED_RATIO,
+    modified_h_area_centroid,
+)
+from quadland.messages import Attitude, LandmarkFix
+from quadland.vision.contours import (
+    level_rotation,
+    level_to_pad_view,
+    pad_view_to_level,
+    polygon_area,
+    refine_edges,
+    sample_rays,
+    to_level,
+)
+from quadland.vision.descriptors import (
+    BlobContours,
+    ShapeModel,
+    contour_points,
+    describe,
+    design_models,
+    find_blobs,
+)
+from quadland.vision.landmark_pose import (
+    body_position,
+    box_up_direction,
+    camera_position,
+    fit_circle,
+    fix_covariance,
+    yaw_from_up_direction,
+)
+from quadland.vision.threshold import LOCKED_BLOCKS, partitioned_threshold, search_blocks
+
+logger = logging.getLogger(__name__)
+
+#: Index of the rectangle-fill feature in a descriptor, and how far the
+#: pixel-space value (lens distortion and tilt included) may be from the model's.
+_RECT_FILL_FEATURE = 7
+_PIXEL_RECT_FILL_TOLERANCE = 0.15
+
+#: Strategy name → landmark design it works with.
+STRATEGY_DESIGNS: dict[str, str] = {
+    "modified_h": "modified_h",
+    "modified_h_imu": "modified_h",
+    "circle_imu": "circle",
+    "proposed_imu": "proposed",
+    "nested_imu": "nested",
+}
+#: Strategies that take the IMU roll and pitch.
+IMU_STRATEGIES = frozenset({"modified_h_imu", "circle_imu", "proposed_imu", "nested_imu"})
+
+
+class LandmarkConfig(StrictModel):
+    """Detector settings (defaults: the thesis' values where it gives them)."""
+
+    strategy: str = "proposed_imu"
+    size_m: float = Field(0.2, gt=0, description="outer size of the marker, m")
+    landmark_yaw_rad: float = Field(
+        0.0, description="yaw of {L} in {W}, rad (circle: turns IMU yaw into landmark yaw)"
+    )
+    threshold_offset: float = 20.0
+    min_contour_points: int = 5
+    min_contour_area_px: float = 20.0
+    search_roi_half_px: float = Field(100.0, description="min ROI half-size just after lock")
+    locked_roi_half_px: float = 30.0
+    roi_radius_factor: float = 2.0
+    max_speed_mps: float = Field(1.5, gt=0)
+    speed_gate_window_s: float = 0.5
+    tilt_sigma_rad: float = Field(0.01, ge=0, description="IMU roll/pitch error, rad")
+    level_tilt_sigma_rad: float = Field(0.2, ge=0, description="assumed tilt, strategy I")
+    search_score: int = Field(10, ge=1, le=10, description="features needed (of 10) to lock")
+    locked_score: int = Field(8, ge=1, le=10, description="features needed while locked")
+    max_area_change: float = Field(2.0, gt=1, description="allowed blob area ratio while locked")
+    working_radius_px: float = Field(
+        32.0, gt=4, description="a locked ROI is downsampled so the marker is about this big"
+    )
+
+
+@dataclass(frozen=True)
+class LandmarkDetection:
+    """What one frame gave: a fix or the reason there is none.
+
+    center_px: the marker center's projection (distorted pixels) or None;
+    corners_px: (4, 2) where the design has corners; size_px: the blob's
+    diagonal, px; processing_ms: wall time of the call.
+    """
+
+    t: float
+    fix: LandmarkFix | None
+    reason: str = ""
+    center_px: FloatArray | None = None
+    corners_px: FloatArray | None = None
+    size_px: float = 0.0
+    processing_ms: float = 0.0
+    locked: bool = False
+
+    @property
+    def detected(self) -> bool:
+        return self.fix is not None
+
+
+@dataclass
+class _Candidate:
+    index: int
+    pad_view: FloatArray
+    distance: float
+    level: int = 0
+    hole: int | None = None
+    keys: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class _Window:
+    """The part of a frame searched: its origin (px), downsampling factor and pixels."""
+
+    x0: int
+    y0: int
+    scale: int
+    image: NDArray[np.uint8]
+    valid: NDArray[np.bool_]
+
+    @staticmethod
+    def cut(
+        frame: NDArray[np.uint8],
+        valid: NDArray[np.bool_],
+        roi: tuple[int, int, int, int],
+        scale: int,
+    ) -> _Window:
+        x0, y0, x1, y1 = roi
+        if scale == 1:
+            return _Window(x0, y0, 1, frame[y0:y1, x0:x1], valid[y0:y1, x0:x1])
+        cols, rows = (x1 - x0) // scale, (y1 - y0) // scale
+        x1, y1 = x0 + cols * scale, y0 + rows * scale
+        image = cv2.resize(frame[y0:y1, x0:x1], (cols, rows), interpolation=cv2.INTER_AREA)
+        middle = scale // 2
+        return _Window(
+            x0, y0, scale, image, valid[y0 + middle : y1 : scale, x0 + middle : x1 : scale]
+        )
+
+    def to_frame(self, points: FloatArray) -> FloatArray:
+        """Window pixel coordinates (N, 2) → frame pixel coordinates (pixel centers)."""
+        return (np.asarray(points, dtype=float) + 0.5) * self.scale - 0.5 + [self.x0, self.y0]
+
+
+@dataclass
+class _TrackState:
+    locked: bool = False
+    center_px: FloatArray = field(default_factory=lambda: np.zeros(2))
+    radius_px: float = 0.0
+    pixel_area: float = 0.0
+    last_fix: LandmarkFix | None = None
+
+
+def check_frame(image: NDArray[np.uint8], camera: CameraModel) -> NDArray[np.uint8]:
+    """The frame as a 2-D uint8 array of the camera's size; anything else raises."""
+    frame = np.asarray(image)
+    if frame.ndim == 3 and frame.shape[2] in (3, 4):
+        frame = cv2.cvtColor(frame[..., :3], cv2.COLOR_BGR2GRAY)
+    if frame.ndim != 2 or frame.dtype != np.uint8:
+        raise QuadlandError(
+            f"frame must be a grayscale uint8 image, got {frame.dtype} {frame.shape}"
+        )
+    if frame.shape != (camera.height, camera.width):
+        raise QuadlandError(
+            f"frame is {frame.shape[1]}×{frame.shape[0]} but camera '{camera.name}' is "
+            f"{camera.width}×{camera.height}; give the calibration of the camera that took it"
+        )
+    return frame
+
+
+class LandmarkDetector:
+    """A strategy of §5.3.1 with its tracker; one instance per image stream."""
+
+    def __init__(self, camera: CameraModel, config: LandmarkConfig | None = None) -> None:
+        self.camera = camera
+        self.config = config or LandmarkConfig()
+        if self.config.strategy not in STRATEGY_DESIGNS:
+            raise QuadlandError(
+                f"unknown landmark strategy '{self.config.strategy}'; choose one of: "
+                f"{', '.join([*STRATEGY_DESIGNS, 'apriltag'])}"
+            )
+        self.design = STRATEGY_DESIGNS[self.config.strategy]
+        self.uses_imu = self.config.strategy in IMU_STRATEGIES
+        levels = NESTED_LEVELS if self.design == "nested" else 1
+        self._models = [design_models(self.design, level) for level in range(levels)]
+        self._rays = camera.pixel_rays().astype(np.float32)
+        self._valid = np.isfinite(self._rays[..., 0])
+        self._state = _TrackState()
+
+    # ------------------------------------------------------------ public
+    def reset(self) -> None:
+        """Forget the track: the next frame is searched whole."""
+        self._state = _TrackState()
+
+    @property
+    def locked(self) -> bool:
+        return self._state.locked
+
+    def process(
+        self, image: NDArray[np.uint8], t: float, attitude: Attitude | None = None
+    ) -> LandmarkDetection:
+        """Detect the landmark in one frame (sensed at t, s) with the IMU attitude then.
+
+        Never raises on image content: a frame without a valid landmark
+        gives a detection without a fix and a reason.
+        """
+        start = time.perf_counter()
+        frame = check_frame(image, self.camera)
+        if self.uses_imu and attitude is None:
+            result = LandmarkDetection(t, None, "strategy needs the IMU attitude")
+        else:
+            roll, pitch = (attitude.roll, attitude.pitch) if self.uses_imu and attitude else (0, 0)
+            result = self._detect(frame, t, float(roll), float(pitch), attitude)
+        elapsed = (time.perf_counter() - start) * 1e3
+        return LandmarkDetection(
+            result.t,
+            result.fix,
+            result.reason,
+            result.center_px,
+            result.corners_px,
+            result.size_px,
+            elapsed,
+            self._state.locked,
+        )
+
+    # ------------------------------------------------------------ search
+    def _detect(
+        self,
+        frame: NDArray[np.uint8],
+        t: float,
+        roll: float,
+        pitch: float,
+        attitude: Attitude | None,
+    ) -> LandmarkDetection:
+        rotation_vc = level_rotation(self.camera.rotation_body_camera, roll, pitch)
+        state = self._state
+        if state.locked:
+            found = self._search(frame, rotation_vc, self._roi(frame.shape), locked=True)
+            if found is None:
+                logger.debug("t=%.3f: landmark lost, searching the whole frame", t)
+                self._state = state = _TrackState(last_fix=state.last_fix)
+        else:
+            found = None
+        if found is None:
+            found = self._search(frame, rotation_vc, (0, 0, frame.shape[1], frame.shape[0]), False)
+        if found is None:
+            return LandmarkDetection(t, None, "no landmark")
+        blobs, candidate, window = found
+        detection = self._pose(frame, t, roll, pitch, attitude, blobs, candidate, window)
+        if detection.fix is None:
+            self._state = _TrackState(last_fix=state.last_fix)
+            return detection
+        last = state.last_fix
+        if last is not None and 0 < t - last.t <= self.config.speed_gate_window_s:
+            speed = float(np.linalg.norm(detection.fix.position - last.position)) / (t - last.t)
+            if speed > self.config.max_speed_mps:
+                return LandmarkDetection(t, None, f"implied speed {speed:.1f} m/s rejected")
+        contour = window.to_frame(contour_points(blobs.contours[candidate.index]))
+        lo, hi = contour.min(axis=0), contour.max(axis=0)
+        self._state = _TrackState(
+            locked=True,
+            center_px=(lo + hi) / 2.0,
+            radius_px=float(np.linalg.norm(hi - lo)) / 2.0,
+            pixel_area=float(cv2.contourArea(blobs.contours[candidate.index])) * window.scale**2,
+            last_fix=detection.fix,
+        )
+        return detection
+
+    def _roi(self, shape: tuple[int, ...]) -> tuple[int, int, int, int]:
+        state, config = self._state, self.config
+        half = max(config.locked_roi_half_px, config.roi_radius_factor * state.radius_px)
+        x0 = int(max(0, np.floor(state.center_px[0] - half)))
+        y0 = int(max(0, np.floor(state.center_px[1] - half)))
+        x1 = int(min(shape[1], np.ceil(state.center_px[0] + half + 1)))
+        y1 = int(min(shape[0], np.ceil(state.center_px[1] + half + 1)))
+        return x0, y0, x1, y1
+
+    def _search(
+        self,
+        frame: NDArray[np.uint8],
+        rotation_vc: FloatArray,
+        roi: tuple[int, int, int, int],
+        locked: bool,
+    ) -> tuple[BlobContours, _Candidate, _Window] | None:
+        scale = 1
+        if locked:
+            scale = max(1, int(self._state.radius_px // self.config.working_radius_px))
+        window = _Window.cut(frame, self._valid, roi, scale)
+        if window.image.shape[0] < 8 or window.image.shape[1] < 8:
+            return None
+        blocks = LOCKED_BLOCKS if locked else search_blocks(window.image.shape[1])
+        binary = partitioned_threshold(
+            window.image, blocks, self.config.threshold_offset, window.valid
+        )
+        blobs = find_blobs(binary)
+        best: _Candidate | None = None
+        for index, contour in enumerate(blobs.contours):
+            candidate = self._classify(blobs, index, contour, window, rotation_vc, locked)
+            if candidate is not None and (best is None or candidate.distance < best.distance):
+                best = candidate
+        return None if best is None else (blobs, best, window)
+
+    def _pad_view(self, pixels: NDArray[np.int32], window: _Window, rotation_vc) -> FloatArray:
+        """Pad-view coordinates of contour pixels of a window, via the ray table."""
+        uv = np.rint(window.to_frame(pixels.reshape(-1, 2))).astype(np.intp)
+        uv[:, 0] = np.clip(uv[:, 0], 0, self.camera.width - 1)
+        uv[:, 1] = np.clip(uv[:, 1], 0, self.camera.height - 1)
+        rays = self._rays[uv[:, 1], uv[:, 0]]
+        return level_to_pad_view(to_level(rays, rotation_vc))
+
+    def _plausible(
+        self,
+        blobs: BlobContours,
+        index: int,
+        contour: NDArray[np.int32],
+        window: _Window,
+        locked: bool,
+    ) -> bool:
+        """Cheap pixel-space tests a marker outline passes, before any undistortion."""
+        config = self.config
+        if len(contour) < config.min_contour_points:
+            return False
+        if blobs.parent[index] >= 0 and self.design != "nested":
+            return False  # a marker's outline is a top-level dark blob
+        area = cv2.contourArea(contour)
+        if area < config.min_contour_area_px:
+            return False
+        x, y, w, h = cv2.boundingRect(contour)
+        rows, cols = window.image.shape
+        if x <= 0 or y <= 0 or x + w >= cols or y + h >= rows:
+            return False  # touches the search window: only part of the blob is seen
+        state = self._state
+        if locked and state.pixel_area > 0:
+            ratio = area * window.scale**2 / state.pixel_area
+            if not 1.0 / config.max_area_change <= ratio <= config.max_area_change:
+                return False
+        (_, _), (rect_w, rect_h), _ = cv2.minAreaRect(contour)
+        rect_fill = area / max(rect_w * rect_h, 1.0)
+        expected = self._models[0][0].mean[_RECT_FILL_FEATURE]
+        return abs(rect_fill - expected) <= _PIXEL_RECT_FILL_TOLERANCE
+
+    def _classify(
+        self,
+        blobs: BlobContours,
+        index: int,
+        contour: NDArray[np.int32],
+        window: _Window,
+        rotation_vc: FloatArray,
+        locked: bool,
+    ) -> _Candidate | None:
+        if not self._plausible(blobs, index, contour, window, locked):
+            return None
+        config = self.config
+        pad_view = self._pad_view(contour, window, rotation_vc)
+        if not np.all(np.isfinite(pad_view)):
+            return None
+        holes = blobs.children(index)
+        hole_views = {c: self._pad_view(blobs.contours[c], window, rotation_vc) for c in holes}
+        hole_areas = {c: polygon_area(v) for c, v in hole_views.items()}
+        descriptor = describe(pad_view, sum(hole_areas.values()))
+        if descriptor is None:
+            return None
+        needed = config.locked_score if locked else config.search_score
+        if self.design == "nested":
+            return self._classify_nested(
+                index, pad_view, descriptor, hole_views, hole_areas, needed
+            )
+        primary, hole_model = self._models[0]
+        if primary.score(descriptor) < needed:
+            return None
+        distance = primary.distance(descriptor)
+        hole = None
+        if hole_model is not None:
+            if not holes:
+                return None
+            hole = max(holes, key=lambda c: hole_areas[c])
+            hole_descriptor = describe(hole_views[hole])
+            if hole_descriptor is None or hole_model.score(hole_descriptor) < needed - 1:
+                return None
+            distance += hole_model.distance(hole_descriptor)
+        return _Candidate(index, pad_view, distance, hole=hole)
+
+    def _classify_nested(
+        self,
+        index: int,
+        pad_view: FloatArray,
+        descriptor,
+        hole_views: dict[int, FloatArray],
+        hole_areas: dict[int, float],
+        needed: int,
+    ) -> _Candidate | None:
+        if len(hole_views) < 2:
+            return None
+        center = descriptor.center
+        window_hole = min(hole_views, key=lambda c: np.linalg.norm(hole_views[c].mean(0) - center))
+        keys = tuple(c for c in hole_views if c != window_hole)
+        level = len(keys) - 1
+        if not 0 <= level < NESTED_LEVELS:
+            return None
+        primary: ShapeModel = self._models[level][0]
+        # Keys may merge with the window when small; Hu moments and shape still must match.
+        score = primary.score(descriptor)
+        if score < needed - 1:
+            return None
+        return _Candidate(index, pad_view, primary.distance(descriptor), level, window_hole, keys)
+
+    # -------------------------------------------------------------- pose
+    def _refined_pad_view(
+        self,
+        frame: NDArray[np.uint8],
+        blobs: BlobContours,
+        index: int,
+        window: _Window,
+        rotation_vc: FloatArray,
+    ) -> tuple[FloatArray, float, FloatArray]:
+        """Sub-pixel outline of a contour: pad view, blur width (px) and frame pixels.
+
+        Edges are found in the frame itself, searching further for a downsampled window.
+        """
+        pixels = window.to_frame(contour_points(blobs.contours[index]))
+        reach = 2.0 + 0.5 * (window.scale - 1)
+        refined, blur = refine_edges(frame, pixels, reach)
+        normalized = sample_rays(self._rays, refined)
+        return level_to_pad_view(to_level(normalized, rotation_vc)), blur, refined
+
+    def _pose(
+        self,
+        frame: NDArray[np.uint8],
+        t: float,
+        roll: float,
+        pitch: float,
+        attitude: Attitude | None,
+        blobs: BlobContours,
+        candidate: _Candidate,
+        window: _Window,
+    ) -> LandmarkDetection:
+        config = self.config
+        rotation_vc = level_rotation(self.camera.rotation_body_camera, roll, pitch)
+        outline, blur, outline_px = self._refined_pad_view(
+            frame, blobs, candidate.index, window, rotation_vc
+        )
+        if not np.all(np.isfinite(outline)):
+            return LandmarkDetection(t, None, "landmark edge beyond the lens' valid disc")
+        strategy = config.strategy
+        size = config.size_m
+        yaw: float | None
+        if self.design == "modified_h":
+            area_unit, centroid_up = modified_h_area_centroid()
+            height = float(np.sqrt(area_unit * size**2 / polygon_area(outline)))
+            hint = describe(outline)
+            if hint is None:
+                return LandmarkDetection(t, None, "degenerate outline")
+            center, up = box_up_direction(outline, hint.center - _box_center(outline))
+            del centroid_up  # the box center is the marker center; the centroid only hints
+            yaw = yaw_from_up_direction(up)
+            pose_yaw = yaw
+        else:
+            center, major, _ = fit_circle(outline)
+            radius = (
+                NESTED_DISC_RADIUS * NESTED_RATIO**candidate.level
+                if self.design == "nested"
+                else DISC_RADIUS
+            )
+            height = radius * size / major
+            if self.design == "circle":
+                yaw = None
+                imu_yaw = attitude.yaw if attitude is not None else 0.0
+                pose_yaw = float(imu_yaw - config.landmark_yaw_rad)
+            elif self.design == "proposed":
+                assert candidate.hole is not None
+                inner, _, _ = self._refined_pad_view(
+                    frame, blobs, candidate.hole, window, rotation_vc
+                )
+                inner_descriptor = describe(inner)
+                if inner_descriptor is None or not np.all(np.isfinite(inner)):
+                    return LandmarkDetection(t, None, "degenerate inner shape")
+                _, up = box_up_direction(inner, inner_descriptor.center - _box_center(inner))
+                yaw = pose_yaw = yaw_from_up_direction(up)
+            else:
+                keys = np.array([describe(self._pad_view(blobs.contours[k], window, rotation_vc))
+                                 .center for k in candidate.keys])  # fmt: skip
+                direction = keys.mean(axis=0) - center
+                yaw = pose_yaw = yaw_from_up_direction(
+                    float(np.arctan2(direction[1], direction[0]))
+                )
+        camera_l = camera_position(center, height, pose_yaw)
+        position = body_position(
+            camera_l, roll, pitch, pose_yaw, self.camera.translation_body_camera
+        )
+        lo, hi = outline_px.min(axis=0), outline_px.max(axis=0)
+        size_px = float(np.linalg.norm(hi - lo))
+        tilt_sigma = config.tilt_sigma_rad if self.uses_imu else config.level_tilt_sigma_rad
+        covariance = fix_covariance(height, size_px, blur, tilt_sigma)
+        fix = LandmarkFix(t=t, position=position, yaw=yaw, covariance=covariance, strategy=strategy)
+        center_px = self._project_center(center, rotation_vc)
+        return LandmarkDetection(t, fix, "", center_px, None, size_px)
+
+    def _project_center(self, center_pad_view: FloatArray, rotation_vc: FloatArray) -> FloatArray:
+        """Distorted pixel of the marker center seen at ``center_pad_view``."""
+        level = pad_view_to_level(center_pad_view.reshape(1, 2))[0]
+        ray = rotation_vc.T @ np.array([level[0], level[1], 1.0])
+        normalized = self.camera.distort_normalized((ray[:2] / ray[2]).reshape(1, 2))
+        return self.camera.normalized_to_pixels(normalized)[0]
+
+
+def _box_center(points: FloatArray) -> FloatArray:
+    """Center of the minimum-area rectangle of pad-view points."""
+    center, _ = box_up_direction(points, np.array([0.0, 1.0]))
+    return center

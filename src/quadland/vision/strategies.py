@@ -1,0 +1,69 @@
+"""The landmark strategies by name, and a factory for their detectors."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from quadland.camera import CameraModel
+from quadland.errors import QuadlandError
+from quadland.markers import parse_design
+from quadland.messages import Attitude
+from quadland.vision.landmark import (
+    STRATEGY_DESIGNS,
+    LandmarkConfig,
+    LandmarkDetection,
+    LandmarkDetector,
+)
+
+#: Every strategy name → the design it needs (Table 5's rows, plus nested).
+STRATEGIES: dict[str, str] = {**STRATEGY_DESIGNS, "apriltag": "apriltag"}
+#: The strategy used by default for each design.
+DEFAULT_STRATEGY: dict[str, str] = {
+    "modified_h": "modified_h_imu",
+    "circle": "circle_imu",
+    "proposed": "proposed_imu",
+    "nested": "nested_imu",
+    "apriltag": "apriltag",
+}
+
+
+class FrameDetector(Protocol):
+    """What every strategy's detector offers."""
+
+    def process(
+        self, image: NDArray[np.uint8], t: float, attitude: Attitude | None = None
+    ) -> LandmarkDetection: ...
+
+    def reset(self) -> None: ...
+
+
+def make_detector(
+    camera: CameraModel,
+    design: str,
+    size_m: float,
+    strategy: str | None = None,
+    config: LandmarkConfig | None = None,
+) -> FrameDetector:
+    """A detector for a design (``apriltag:ID`` allowed) using ``strategy`` or the default one."""
+    spec = parse_design(design)
+    strategy = strategy or DEFAULT_STRATEGY[spec.name]
+    if strategy not in STRATEGIES:
+        raise QuadlandError(
+            f"unknown landmark strategy '{strategy}'; choose one of: {', '.join(STRATEGIES)}"
+        )
+    if STRATEGIES[strategy] != spec.name:
+        raise QuadlandError(
+            f"strategy '{strategy}' works with the '{STRATEGIES[strategy]}' design, "
+            f"not '{spec.name}'"
+        )
+    if strategy == "apriltag":
+        from quadland.vision.apriltag import AprilTagDetector
+
+        return AprilTagDetector(camera, size_m, spec.tag_id)
+    base = config or LandmarkConfig()
+    return LandmarkDetector(
+        camera, base.model_copy(update={"strategy": strategy, "size_m": size_m})
+    )
