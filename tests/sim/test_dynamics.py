@@ -56,6 +56,18 @@ def test_hover_thrust_is_weight_and_holds_still() -> None:
     np.testing.assert_allclose(vehicle.specific_force_body(), [0.0, 0.0, GRAVITY], atol=1e-9)
 
 
+def test_spawned_in_the_air_it_starts_at_the_thrust_that_holds_its_height() -> None:
+    config = VehicleConfig()
+    height = 0.05
+    vehicle = Quadrotor(config, position=(0.0, 0.0, height))
+    gain = ground_effect_gain(height, config.rotor_radius, config.ground_effect_max_gain)
+    assert gain > 1.01
+    assert vehicle.thrust == pytest.approx(config.hover_thrust / gain)
+    fly(vehicle, command(thrust=vehicle.thrust), 2.0)
+    np.testing.assert_allclose(vehicle.ground_truth().position, [0.0, 0.0, height], atol=1e-9)
+    assert Quadrotor(config, position=(0.0, 0.0, 0.0)).thrust == 0.0
+
+
 def test_hover_with_drag_settles_after_a_thrust_transient() -> None:
     """Drag and motor lag, hover thrust at 2 m: it comes to rest again."""
     config = VehicleConfig(ground_effect_max_gain=1.0)
@@ -68,7 +80,7 @@ def test_hover_with_drag_settles_after_a_thrust_transient() -> None:
 
 def test_free_fall_follows_g_t_squared_with_zero_specific_force() -> None:
     z0 = 2.0
-    vehicle = Quadrotor(IDEAL, position=(0.0, 0.0, z0))
+    vehicle = Quadrotor(IDEAL, position=(0.0, 0.0, z0), thrust=0.0)
     for truth, specific_force in fly(vehicle, command(thrust=0.0), 0.6):
         assert truth.position[2] == pytest.approx(z0 - 0.5 * GRAVITY * truth.t**2, abs=1e-9)
         assert truth.velocity[2] == pytest.approx(-GRAVITY * truth.t, abs=1e-9)

@@ -187,7 +187,9 @@ class Quadrotor:
 
     State: CG position and velocity in {W} (m, m/s), R_WB, body angular
     velocity ω in {B} (rad/s), the rotors' actual collective thrust (N) and
-    the time t (s). Initial ``rotation`` is R_WB (default level, yaw 0). A start
+    the time t (s). Initial ``rotation`` is R_WB (default level, yaw 0);
+    initial ``thrust`` defaults to the thrust that holds the height (m·g less
+    ground effect) in the air and to 0 on the floor. A start
     with the feet at or below the floor (e.g. ``position=(x, y, 0)``) rests the
     vehicle on the floor, level with the given yaw, at equilibrium. ``wind``
     (optional) gives the air velocity that drag acts on.
@@ -220,7 +222,7 @@ class Quadrotor:
         position: ArrayLike = (0.0, 0.0, 0.0),
         velocity: ArrayLike = (0.0, 0.0, 0.0),
         rotation: ArrayLike | None = None,
-        thrust: float = 0.0,
+        thrust: float | None = None,
         t: float = 0.0,
         wind: Wind | None = None,
     ) -> None:
@@ -238,13 +240,18 @@ class Quadrotor:
         self._max_torque = self.config.max_torque
         self._rotation: tuple[float, ...] = _orthonormalised(tuple(rotation.ravel().tolist()))
         self._omega: Vector3 = (0.0, 0.0, 0.0)
-        self._thrust = _clamp(float(thrust), self.config.min_thrust, self.config.max_thrust)
         self._coefficients_dt = -1.0
         self._coefficients = (0.0, 0.0, 0.0, 0.0)
         self._steps = 0
         self._bad_command_logged = False
         x, y, z = np.asarray(position, dtype=float).reshape(3).tolist()
-        if z <= self._feet_depth(self._rotation):
+        airborne = z > self._feet_depth(self._rotation)
+        if thrust is None:
+            cfg = self.config
+            gain = ground_effect_gain(z, cfg.rotor_radius, cfg.ground_effect_max_gain)
+            thrust = cfg.hover_thrust / gain if airborne else 0.0
+        self._thrust = _clamp(float(thrust), self.config.min_thrust, self.config.max_thrust)
+        if not airborne:
             self._rest_on_floor(x, y)
         else:
             self._position: Vector3 = (x, y, z)
