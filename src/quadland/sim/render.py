@@ -1,0 +1,417 @@
+"""The downward camera's image of a flat world, rendered by plane-induced homographies.
+
+For each plane (the ground z = 0, the platform's top, each marker) and each
+output pixel, the pixel's ray (undistorted once per camera with
+:meth:`CameraModel.pixel_rays`, so the lens is exact) is carried by the
+plane's homography to a texel, and the texture is sampled there with
+``cv2.remap`` from the mipmap level that matches the ground-sample distance,
+so a far or tilted view does not alias. One ``cv2.perspectiveTransform`` and
+one ``cv2.remap`` per plane: no intermediate pinhole image, no second
+interpolation. Planes are drawn back to front (ground, ground markers,
+platform, platform markers); bounded ones only inside the bounding box of
+their image and with sub-pixel, anti-aliased edges. Rays that miss a plane
+(beyond its horizon) show the sky; pixels beyond the lens' fold radius
+(:meth:`CameraModel.valid_pixels`) show the lens' dark rim, never a folded
+image.
+
+The photometric model turns that ideal image (reflectance 0–255) into the
+frame a sensor delivers: averaging over the exposure (motion blur), then in
+output units (DN) O = V(r) · 255 · (gain · I / 255)^(1/gamma) with V the
+vignetting, and Gaussian noise of variance ``read_noise_std² +
+shot_noise_gain · O`` (a Poisson-Gaussian noise level in DN), then optional
+JPEG compression. The noise of a frame depends only on the renderer's seed
+and the frame time: the same seed and time give the same frame.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt
+
+from quadland.camera import CameraModel
+from quadland.config import StrictModel
+from quadland.errors import InputDataError
+from quadland.geometry import FloatArray
+from quadland.sim.texture import Texture
+from quadland.sim.world import World, yaw_matrix
+
+logger = logging.getLogger(__name__)
+
+Image = NDArray[np.uint8]
+CameraPose = tuple[ArrayLike, ArrayLike]
+
+#: Sample pixels per side of the grid that picks a plane's mipmap level.
+_LEVEL_GRID = 9
+#: Points per edge used to bound a plane's image; margin around it, px.
+_EDGE_SAMPLES = 24
+_BOX_MARGIN_PX = 2
+#: Texel coordinate given to rays that miss a plane (outside any texture).
+_FAR_OUTSIDE_TEXELS = -1.0e4
+_MASK64 = (1 << 64) - 1
+#: A camera closer than this to a plane (m) does not render it.
+_MIN_PLANE_DISTANCE_M = 1e-4
+
+
+class RenderConfig(StrictModel):
+    """Exposure, noise and tone of the simulated camera (output in DN, 0–255).
+
+    ``exposure_s``: shutter time; a frame averages ``blur_samples`` camera
+    poses spread over it (see :meth:`exposure_times`). ``read_noise_std``:
+    noise std, DN; ``shot_noise_gain``: noise variance per DN of signal.
+    ``gain`` and ``gamma``: O = 255 · (gain · I/255)^(1/gamma) for an
+    ideal level I. ``vignetting``: fraction of light lost at the edge of the
+    lens' valid disc (quadratic falloff in the radius). ``jpeg_quality``:
+    1–100 to compress each frame, or None. ``sky_gray``: the level shown
+    where a ray misses the ground (above the horizon).
+    """
+
+    exposure_s: NonNegativeFloat = 0.01
+    blur_samples: PositiveInt = 1
+    read_noise_std: NonNegativeFloat = 2.0
+    shot_noise_gain: NonNegativeFloat = 0.05
+    gain: PositiveFloat = 1.0
+    gamma: PositiveFloat = 1.0
+    vignetting: float = Field(default=0.25, ge=0.0, lt=1.0)
+    jpeg_quality: int | None = Field(default=None, ge=1, le=100)
+    sky_gray: int = Field(default=200, ge=0, le=255)
+
+    def exposure_times(self, t: float) -> FloatArray:
+        """The ``blur_samples`` times (s) whose camera poses make the frame of time t.
+
+        Evenly spread over the exposure and centred on t (one sample: t itself).
+        """
+        fractions = (np.arange(self.blur_samples) + 0.5) / self.blur_samples - 0.5
+        return t + self.exposure_s * fractions
+
+
+@dataclass(frozen=True, eq=False)
+class _Surface:
+    """A textured rectangle on a horizontal plane; ``bounded`` False for the endless ground.
+
+    ``texel_from_plane``: the texture's plane → pixel map; ``outline``: points along its
+    edges, homogeneous plane coordinates (N, 3), corners every ``_EDGE_SAMPLES``.
+    """
+
+    texture: Texture
+    bounded: bool
+    texel_from_plane: FloatArray
+    outline: FloatArray
+
+    @classmethod
+    def of(cls, texture: Texture, bounded: bool) -> _Surface:
+        half = 0.5 * np.array([texture.width_m, texture.height_m])
+        corners = half * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+        steps = np.linspace(0.0, 1.0, _EDGE_SAMPLES, endpoint=False)[:, None]
+        edges = [corners[i] + steps * (corners[(i + 1) % 4] - corners[i]) for i in range(4)]
+        outline = np.concatenate(edges)
+        outline = np.column_stack([outline, np.ones(len(outline))])
+        return cls(texture, bounded, texture.texel_from_plane(), outline)
+
+
+class Renderer:
+    """Renders frames of one camera in one world.
+
+    Per camera, once: the ray of every pixel, the lens' valid disc and the
+    vignetting. Per frame: one homography, mipmap pick, ``perspectiveTransform``
+    and ``remap`` per visible plane, then the photometric model.
+    """
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        world: World,
+        config: RenderConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        self.camera = camera
+        self.world = world
+        self.config = config if config is not None else RenderConfig()
+        self.seed = int(seed)
+        rays = camera.pixel_rays()
+        valid = np.all(np.isfinite(rays), axis=2)
+        self._valid = valid
+        self._rays = np.where(valid[..., None], rays, 0.0).astype(np.float32)
+        self._rim_mask = np.where(valid, 255, 0).astype(np.uint8)
+        self._ray_hull = _hull_points(rays[valid])
+        self._ray_area = _ray_area_per_pixel(self._rays, valid)
+        self._fold_radius, _ = camera.fold_radius
+        self._ground = _Surface.of(world.ground, bounded=False)
+        self._markers = tuple(_Surface.of(marker.texture, bounded=True) for marker in world.markers)
+        self._platform = (
+            _Surface.of(world.platform_texture, bounded=True)
+            if world.platform_texture is not None
+            else None
+        )
+        self._tone = self._tone_curve()
+        self._vignette = self._vignette_map()
+        # Standard-normal noise, twice the frame in each direction: a frame takes
+        # a window at a per-frame random offset (and sign) chosen from (seed, t).
+        bank_rng = np.random.default_rng(self.seed & _MASK64)
+        self._noise_bank = bank_rng.standard_normal(
+            (2 * camera.height, 2 * camera.width), dtype=np.float32
+        )
+
+    # ------------------------------------------------------------------ frames
+    def render(self, camera_poses: Sequence[CameraPose], t: float) -> Image:
+        """The frame a sensor delivers at time t (s): blur, tone, vignetting, noise, JPEG.
+
+        ``camera_poses``: one (R_WC, p_WC) per exposure sample, evenly spread
+        over the exposure (one pose: no motion blur). R_WC's columns are the
+        camera axes (OpenCV) in {W}; p_WC its optical center in {W}, m.
+        """
+        ideal = self._render_geometry(camera_poses, t)
+        signal = cv2.LUT(ideal, self._tone)
+        cv2.multiply(signal, self._vignette, dst=signal)
+        config = self.config
+        noise_std = cv2.addWeighted(
+            signal, config.shot_noise_gain, signal, 0.0, config.read_noise_std**2
+        )
+        cv2.sqrt(noise_std, dst=noise_std)
+        noise, sign = self._frame_noise(t)
+        cv2.multiply(noise_std, noise, dst=noise_std, scale=sign)
+        frame = cv2.add(signal, noise_std, dtype=cv2.CV_8U)
+        if config.jpeg_quality is not None:
+            _, encoded = cv2.imencode(
+                ".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality]
+            )
+            frame = cv2.imdecode(encoded, cv2.IMREAD_GRAYSCALE)
+        return frame
+
+    def render_ideal(self, camera_poses: Sequence[CameraPose], t: float) -> Image:
+        """The noise-free geometric image (reflectance, lens distortion, motion blur, dark rim),
+        without tone, vignetting, noise or JPEG. Arguments as :meth:`render`."""
+        return cv2.bitwise_and(self._render_geometry(camera_poses, t), self._rim_mask)
+
+    # ---------------------------------------------------------------- geometry
+    def _render_geometry(self, camera_poses: Sequence[CameraPose], t: float) -> Image:
+        poses = [_checked_pose(pose) for pose in camera_poses]
+        if not poses:
+            raise InputDataError("render: give at least one camera pose")
+        if len(poses) == 1:
+            return self._render_pose(*poses[0], t)
+        exposure = self.config.exposure_s
+        fractions = (np.arange(len(poses)) + 0.5) / len(poses) - 0.5
+        total = np.zeros((self.camera.height, self.camera.width), dtype=np.float32)
+        for (rotation, position), fraction in zip(poses, fractions, strict=True):
+            cv2.accumulate(self._render_pose(rotation, position, t + exposure * fraction), total)
+        return cv2.convertScaleAbs(total, alpha=1.0 / len(poses))
+
+    def _render_pose(self, rotation_wc: FloatArray, position_wc: FloatArray, t: float) -> Image:
+        image = np.empty((self.camera.height, self.camera.width), dtype=np.uint8)
+        self._draw(image, self._ground, np.eye(3), np.zeros(3), rotation_wc, position_wc)
+        on_platform = []
+        for index, surface in enumerate(self._markers):
+            if self.world.markers[index].config.on == "platform":
+                on_platform.append((index, surface))
+            else:
+                self._draw(
+                    image, surface, *self.world.marker_pose(index, t), rotation_wc, position_wc
+                )
+        if self._platform is not None:
+            center, yaw = self.world.platform_pose(t)
+            self._draw(image, self._platform, yaw_matrix(yaw), center, rotation_wc, position_wc)
+            for index, surface in on_platform:
+                self._draw(
+                    image, surface, *self.world.marker_pose(index, t), rotation_wc, position_wc
+                )
+        return image
+
+    def _draw(
+        self,
+        image: Image,
+        surface: _Surface,
+        rotation_ws: FloatArray,
+        position_ws: FloatArray,
+        rotation_wc: FloatArray,
+        position_wc: FloatArray,
+    ) -> None:
+        """Draw a horizontal textured plane (frame {S} at R_WS, p_WS) into ``image``, in place."""
+        if position_wc[2] - position_ws[2] < _MIN_PLANE_DISTANCE_M:
+            return  # the camera is at or below the plane: it sees its underside
+        rotation_cs = rotation_wc.T @ rotation_ws
+        translation_cs = rotation_wc.T @ (position_ws - position_wc)
+        # Plane point (x, y, 1) → camera point X_C = [r1 r2 t] (x, y, 1); X_C / Z_C is the ray.
+        ray_from_plane = np.column_stack([rotation_cs[:, 0], rotation_cs[:, 1], translation_cs])
+        texel_from_ray = surface.texel_from_plane @ np.linalg.inv(ray_from_plane)
+        # Third row · (x, y, 1) = 1 / Z_C: positive where the ray meets the plane in front.
+        all_in_front = bool(
+            np.all(self._ray_hull @ texel_from_ray[2, :2] + texel_from_ray[2, 2] > 0)
+        )
+        box = self._image_box(surface, ray_from_plane) if surface.bounded else self._full_box()
+        if box is None:
+            return
+        top, bottom, left, right = box
+        rays = self._rays[top:bottom, left:right]
+        level = self._mipmap_level(surface, texel_from_ray, box)
+        scale = np.diag([0.5**level, 0.5**level, 1.0])
+        maps = cv2.perspectiveTransform(rays, scale @ texel_from_ray)
+        target = image[top:bottom, left:right]
+        behind = None if all_in_front else _behind(rays, texel_from_ray[2])
+        if behind is not None:
+            maps[behind] = _FAR_OUTSIDE_TEXELS  # a bounded plane leaves these pixels alone
+        cv2.remap(
+            surface.texture.pyramid[level],
+            maps,
+            None,
+            cv2.INTER_LINEAR,
+            dst=target,
+            borderMode=cv2.BORDER_TRANSPARENT if surface.bounded else cv2.BORDER_REFLECT_101,
+        )
+        if behind is not None and not surface.bounded:
+            target[behind] = self.config.sky_gray
+
+    def _full_box(self) -> tuple[int, int, int, int]:
+        return 0, self.camera.height, 0, self.camera.width
+
+    def _image_box(
+        self, surface: _Surface, ray_from_plane: FloatArray
+    ) -> tuple[int, int, int, int] | None:
+        """Bounding box (top, bottom, left, right; px, exclusive ends) of a bounded plane's
+        image, clipped to the frame; the whole frame if part of it is behind the camera;
+        None if it is out of view."""
+        points = surface.outline @ ray_from_plane.T
+        if np.any(points[:, 2] <= _MIN_PLANE_DISTANCE_M):
+            return self._full_box()
+        normalized = points[:, :2] / points[:, 2:3]
+        if np.isfinite(self._fold_radius):
+            normalized = _clip_to_disc(
+                normalized, normalized[::_EDGE_SAMPLES], 0.999 * self._fold_radius
+            )
+            if len(normalized) == 0:
+                return None
+        pixels = self.camera.normalized_to_pixels(self.camera.distort_normalized(normalized))
+        left, top = np.floor(pixels.min(axis=0)).astype(int) - _BOX_MARGIN_PX
+        right, bottom = np.ceil(pixels.max(axis=0)).astype(int) + _BOX_MARGIN_PX + 1
+        left, top = max(left, 0), max(top, 0)
+        right, bottom = min(right, self.camera.width), min(bottom, self.camera.height)
+        if left >= right or top >= bottom:
+            return None
+        return int(top), int(bottom), int(left), int(right)
+
+    def _mipmap_level(
+        self, surface: _Surface, texel_from_ray: FloatArray, box: tuple[int, int, int, int]
+    ) -> int:
+        """The pyramid level whose texels best match the pixels' footprint on the plane.
+
+        Footprint: level-0 texels per pixel, sqrt |det J| of the pixel → texel map, the
+        median over a grid of sample pixels in ``box`` that see the plane. For a
+        homography M, det ∂texel/∂ray = det M / w³ with w its third row · (ray, 1).
+        """
+        top, bottom, left, right = box
+        rows = np.linspace(top, bottom - 1, _LEVEL_GRID).astype(int)
+        cols = np.linspace(left, right - 1, _LEVEL_GRID).astype(int)
+        rays = self._rays[rows[:, None], cols[None, :]].reshape(-1, 2).astype(float)
+        ray_area = self._ray_area[rows[:, None], cols[None, :]].ravel()
+        mapped = rays @ texel_from_ray[:, :2].T + texel_from_ray[:, 2]
+        w = mapped[:, 2]
+        keep = (w > 0) & (ray_area > 0)
+        if surface.bounded:
+            texels = mapped[:, :2] / np.where(keep, w, 1.0)[:, None]
+            rows_px, cols_px = surface.texture.image.shape
+            keep &= np.all((texels >= -0.5) & (texels <= (cols_px - 0.5, rows_px - 0.5)), axis=1)
+        if not np.any(keep):
+            return 0
+        area = abs(np.linalg.det(texel_from_ray)) * ray_area[keep] / w[keep] ** 3
+        footprint = float(np.sqrt(np.median(area)))
+        level = round(np.log2(max(footprint, 1.0)))
+        return min(level, len(surface.texture.pyramid) - 1)
+
+    # ------------------------------------------------------------- photometry
+    def _tone_curve(self) -> NDArray[np.float32]:
+        """Output level (DN, before vignetting, unclipped) of each ideal level 0–255."""
+        levels = np.arange(256, dtype=float) / 255.0
+        tone = 255.0 * (self.config.gain * levels) ** (1.0 / self.config.gamma)
+        return tone.astype(np.float32).reshape(1, 256)
+
+    def _vignette_map(self) -> NDArray[np.float32]:
+        """Per-pixel factor on the output level: the falloff through the tone curve; 0 on the rim.
+
+        Light falls as 1 − vignetting·(r / r_edge)², r the distorted normalised radius and
+        r_edge the lens' valid radius (or the frame's corner for a lens without fold).
+        """
+        camera = self.camera
+        u, v = np.meshgrid(np.arange(camera.width), np.arange(camera.height))
+        radius = np.hypot((u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy)
+        _, fold_distorted = camera.fold_radius
+        edge = fold_distorted if np.isfinite(fold_distorted) else float(radius.max())
+        light = np.clip(1.0 - self.config.vignetting * (radius / edge) ** 2, 0.0, 1.0)
+        factor = light ** (1.0 / self.config.gamma)
+        return np.where(self._valid, factor, 0.0).astype(np.float32)
+
+    def _frame_noise(self, t: float) -> tuple[NDArray[np.float32], float]:
+        """A standard-normal noise window and a sign, chosen by hashing (seed, t in µs)."""
+        draw = _splitmix64(_splitmix64(self.seed) ^ (round(t * 1e6) & _MASK64))
+        height, width = self.camera.height, self.camera.width
+        row = (draw & 0xFFFF) % (height + 1)
+        col = ((draw >> 16) & 0xFFFF) % (width + 1)
+        sign = 1.0 if (draw >> 32) & 1 else -1.0
+        return self._noise_bank[row : row + height, col : col + width], sign
+
+
+def _splitmix64(value: int) -> int:
+    """The SplitMix64 mixing function: a well-spread 64-bit hash of a 64-bit integer."""
+    value = (value + 0x9E3779B97F4A7C15) & _MASK64
+    value = ((value ^ (value >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    value = ((value ^ (value >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return value ^ (value >> 31)
+
+
+def _checked_pose(pose: CameraPose) -> tuple[FloatArray, FloatArray]:
+    try:
+        rotation = np.asarray(pose[0], dtype=float).reshape(3, 3)
+        position = np.asarray(pose[1], dtype=float).reshape(3)
+    except (TypeError, ValueError, IndexError):
+        raise InputDataError(
+            "render: each camera pose must be (R_WC as 3×3, p_WC as a 3-vector)"
+        ) from None
+    return rotation, position
+
+
+def _ray_area_per_pixel(rays: NDArray[np.float32], valid: NDArray[np.bool_]) -> FloatArray:
+    """|det ∂ray/∂pixel| of each pixel (normalised units² per px²), by forward differences;
+    0 where the pixel or its right or lower neighbour is beyond the lens' valid disc."""
+    along_u = np.diff(rays, axis=1, append=rays[:, -1:] * 2 - rays[:, -2:-1])
+    along_v = np.diff(rays, axis=0, append=rays[-1:] * 2 - rays[-2:-1])
+    area = np.abs(along_u[..., 0] * along_v[..., 1] - along_u[..., 1] * along_v[..., 0])
+    usable = valid & np.roll(valid, -1, axis=1) & np.roll(valid, -1, axis=0)
+    return np.where(usable, area, 0.0)
+
+
+def _hull_points(points: FloatArray) -> FloatArray:
+    """Vertices of the convex hull of 2-D points, (N, 2); a linear function's extremes."""
+    hull = cv2.convexHull(points.astype(np.float32).reshape(-1, 1, 2))
+    return hull.reshape(-1, 2).astype(float)
+
+
+def _behind(rays: NDArray[np.float32], third_row: FloatArray) -> NDArray[np.bool_] | None:
+    """Mask of rays (H, W, 2) that do not meet the plane in front of the camera, or None."""
+    inverse_depth = rays[..., 0] * third_row[0] + rays[..., 1] * third_row[1] + third_row[2]
+    mask = inverse_depth <= 0
+    return mask if np.any(mask) else None
+
+
+def _clip_to_disc(outline: FloatArray, corners: FloatArray, radius: float) -> FloatArray:
+    """Boundary points of (convex polygon ∩ disc of ``radius``): the outline points inside
+    the disc, those outside pulled radially onto its circle, and the circle's points inside
+    the polygon. Normalised coordinates, (N, 2)."""
+    distance = np.hypot(outline[:, 0], outline[:, 1])
+    outside = distance > radius
+    if not np.any(outside):
+        return outline
+    pulled = outline.copy()
+    pulled[outside] *= (radius / distance[outside])[:, None]
+    angles = np.linspace(0.0, 2.0 * np.pi, 8 * _EDGE_SAMPLES, endpoint=False)
+    circle = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    edges = np.roll(corners, -1, axis=0) - corners
+    relative = circle[:, None, :] - corners[None, :, :]
+    cross = edges[None, :, 0] * relative[..., 1] - edges[None, :, 1] * relative[..., 0]
+    inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+    if not np.any(inside) and np.all(outside):
+        return np.empty((0, 2))
+    return np.concatenate([pulled, circle[inside]])
