@@ -1,0 +1,267 @@
+"""MAVLink backend against a pymavlink autopilot peer on loopback UDP.
+
+The peer decodes the real bytes the backend sends; every field of
+LANDING_TARGET and SET_ATTITUDE_TARGET is checked against the pad position
+and the command that produced it, computed here independently (scipy
+rotations, closed-form cases).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from quadland.errors import QuadlandError
+from quadland.messages import Attitude, AttitudeThrustCommand, ImuSample, LandmarkFix
+from quadland.vehicles.mavlink import MavlinkBackend, MavlinkConfig, mavlink, mavutil
+
+PX4_OFFBOARD = 6 << 16  # PX4 custom_mode: main mode in bits 16–23
+ARDUCOPTER_LOITER = 5
+ARDUCOPTER_GUIDED_NOGPS = 20
+
+
+class FakeAutopilot:
+    """A pymavlink endpoint that plays an autopilot: heartbeats, streams, and a message log."""
+
+    def __init__(self, autopilot: int, custom_mode: int) -> None:
+        self.link = mavutil.mavlink_connection(
+            "udpin:127.0.0.1:0", source_system=1, source_component=1
+        )
+        self.port = self.link.port.getsockname()[1]
+        self.autopilot, self.custom_mode = autopilot, custom_mode
+        self.received: list = []
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        last = 0.0
+        while not self.stop.is_set():
+            if self.link.clients and time.monotonic() - last > 0.05:
+                last = time.monotonic()
+                base = (
+                    mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+                )
+                with self.lock:
+                    self.link.mav.heartbeat_send(
+                        mavlink.MAV_TYPE_QUADROTOR, self.autopilot, base, self.custom_mode,
+                        mavlink.MAV_STATE_ACTIVE,
+                    )  # fmt: skip
+            message = self.link.recv_match(blocking=True, timeout=0.01)
+            if message is not None and message.get_type() != "BAD_DATA":
+                with self.lock:
+                    self.received.append(message)
+
+    def send(self, name: str, *args: object) -> None:
+        with self.lock:
+            getattr(self.link.mav, f"{name}_send")(*args)
+
+    def wait_for(self, kind: str, timeout: float = 2.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                found = [m for m in self.received if m.get_type() == kind]
+            if found:
+                return found[-1]
+            time.sleep(0.005)
+        return None
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=2)
+        self.link.close()
+
+
+@pytest.fixture
+def ardupilot():
+    peer = FakeAutopilot(mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, ARDUCOPTER_GUIDED_NOGPS)
+    yield peer
+    peer.close()
+
+
+@pytest.fixture
+def px4():
+    peer = FakeAutopilot(mavlink.MAV_AUTOPILOT_PX4, PX4_OFFBOARD)
+    yield peer
+    peer.close()
+
+
+def connect(peer: FakeAutopilot, **config) -> MavlinkBackend:
+    settings = {"connect_timeout_s": 3.0, "heartbeat_period_s": 0.05, **config}
+    return MavlinkBackend(f"udpout:127.0.0.1:{peer.port}", MavlinkConfig(**settings))
+
+
+def wait_attitude(backend: MavlinkBackend, timeout: float = 2.0) -> list:
+    deadline = time.monotonic() + timeout
+    got: list = []
+    while time.monotonic() < deadline:
+        got += backend.poll(backend.now() + 0.01)
+        if any(isinstance(m, Attitude) for m in got):
+            return got
+    raise AssertionError("no attitude arrived")
+
+
+def fix_at(position, yaw, t) -> LandmarkFix:
+    return LandmarkFix(t=t, position=np.array(position, float), yaw=yaw,
+                       covariance=np.eye(4) * 1e-4, strategy="apriltag")  # fmt: skip
+
+
+def test_attitude_and_imu_arrive_in_enu_flu(ardupilot: FakeAutopilot) -> None:
+    with connect(ardupilot) as backend:
+        assert backend.flight_mode == "GUIDED_NOGPS"
+        # NED/FRD: right wing down 0.1, nose up 0.2, heading 0.3 east of north.
+        ardupilot.send("attitude", 5000, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
+        ardupilot.send(
+            "highres_imu", 5_000_000, 0.1, 0.2, -9.81, 0.01, 0.02, 0.03, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+        arrival = backend.now()
+        messages = wait_attitude(backend)
+        messages += backend.poll(backend.now() + 0.05)
+    attitude = next(m for m in messages if isinstance(m, Attitude))
+    imu = next(m for m in messages if isinstance(m, ImuSample))
+    assert attitude.roll == pytest.approx(0.1)
+    assert attitude.pitch == pytest.approx(-0.2)  # nose up is negative pitch in FLU
+    assert attitude.yaw == pytest.approx(math.pi / 2 - 0.3)
+    assert np.allclose(imu.accel, [0.1, -0.2, 9.81])  # specific force reads +g up
+    assert np.allclose(imu.gyro, [0.01, -0.02, -0.03])
+    assert arrival - 0.5 < attitude.t <= backend.now()
+
+
+def test_landing_target_for_ardupilot_body_frd(ardupilot: FakeAutopilot) -> None:
+    with connect(ardupilot) as backend:
+        ardupilot.send("attitude", 1000, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)  # level
+        wait_attitude(backend)
+        # Closed form: level, body yaw 0 in {W}, 1.5 m up and 0.4 m behind / 0.3 m
+        # left of the pad: the pad is 0.4 m ahead, 0.3 m right, 1.5 m below (FRD).
+        t_capture = backend.now() - 0.08
+        backend.send_landing_target(fix_at([-0.4, 0.3, 1.5], 0.0, t_capture))
+        message = ardupilot.wait_for("LANDING_TARGET")
+    assert message is not None
+    assert message.time_usec == round(t_capture * 1e6)
+    assert message.frame == mavlink.MAV_FRAME_BODY_FRD
+    assert message.position_valid == 1
+    assert message.target_num == 0
+    assert message.type == mavlink.LANDING_TARGET_TYPE_VISION_FIDUCIAL
+    assert (message.x, message.y, message.z) == pytest.approx((0.4, 0.3, 1.5), abs=1e-6)
+    assert message.distance == pytest.approx(math.sqrt(0.4**2 + 0.3**2 + 1.5**2), abs=1e-6)
+    # ArduPilot reads the angles as los_body = (−tan angle_y, tan angle_x, 1).
+    assert math.tan(message.angle_x) == pytest.approx(0.3 / 1.5, abs=1e-6)
+    assert -math.tan(message.angle_y) == pytest.approx(0.4 / 1.5, abs=1e-6)
+    assert list(message.q) == [1.0, 0.0, 0.0, 0.0]
+    assert (message.size_x, message.size_y) == (0.0, 0.0)
+
+
+def test_landing_target_tilted_and_yawed(ardupilot: FakeAutopilot) -> None:
+    with connect(ardupilot) as backend:
+        ardupilot.send("attitude", 1000, -0.15, 0.1, 2.0, 0.0, 0.0, 0.0)
+        wait_attitude(backend)
+        position, yaw = np.array([0.3, -0.2, 1.2]), 0.7
+        backend.send_landing_target(fix_at(position, yaw, backend.now()))
+        message = ardupilot.wait_for("LANDING_TARGET")
+    # Our attitude: roll −0.15, pitch −0.1 (FRD nose up 0.1), yaw 0.7 from the fix.
+    body = Rotation.from_euler("ZYX", [yaw, -0.1, -0.15])
+    flu = body.inv().apply(-position)
+    frd = flu * [1, -1, -1]
+    assert (message.x, message.y, message.z) == pytest.approx(tuple(frd), abs=1e-6)
+    assert math.tan(message.angle_x) == pytest.approx(frd[1] / frd[2], abs=1e-6)
+    assert math.tan(message.angle_y) == pytest.approx(-frd[0] / frd[2], abs=1e-6)
+
+
+def test_landing_target_for_px4_local_ned(px4: FakeAutopilot) -> None:
+    with connect(px4, autopilot="px4") as backend:
+        heading = 0.4
+        px4.send("attitude", 1000, 0.0, 0.0, heading, 0.0, 0.0, 0.0)
+        px4.send("local_position_ned", 1000, 2.0, -1.0, -1.5, 0.0, 0.0, 0.0)
+        wait_attitude(backend)
+        time.sleep(0.05)
+        # Level, 0.5 m along the pad's x axis from it and facing along it: the
+        # pad is 0.5 m behind and 1.5 m below, i.e. opposite to the heading.
+        t_capture = backend.now() - 0.05
+        backend.send_landing_target(fix_at([0.5, 0.0, 1.5], 0.0, t_capture))
+        message = px4.wait_for("LANDING_TARGET")
+    assert message.frame == mavlink.MAV_FRAME_LOCAL_NED
+    assert message.position_valid == 1
+    assert message.time_usec == round(t_capture * 1e6)
+    expected = (2.0 - 0.5 * math.cos(heading), -1.0 - 0.5 * math.sin(heading), 0.0)
+    assert (message.x, message.y, message.z) == pytest.approx(expected, abs=1e-6)
+    assert message.distance == pytest.approx(math.hypot(0.5, 1.5), abs=1e-6)
+    assert -math.tan(message.angle_y) == pytest.approx(-0.5 / 1.5, abs=1e-6)
+
+
+def test_set_attitude_target_in_offboard(px4: FakeAutopilot) -> None:
+    config = {"autopilot": "px4", "mode": "offboard", "vehicle_mass_kg": 1.2,
+              "gravity_mps2": 9.81, "hover_throttle": 0.45}  # fmt: skip
+    with connect(px4, **config) as backend:
+        heading = 0.4
+        px4.send("attitude", 1000, 0.0, 0.0, heading, 0.0, 0.0, 0.0)
+        wait_attitude(backend)
+        assert backend.flight_mode == "OFFBOARD"
+        before_ms = (backend.now() - backend._started) * 1000
+        # Roll right 0.1, nose down 0.2 (forward), turn left at 0.3 rad/s, 1.2 × weight.
+        backend.send(AttitudeThrustCommand(t=backend.now(), roll=0.1, pitch=0.2,
+                                           yaw_rate=0.3, thrust=1.2 * 1.2 * 9.81))  # fmt: skip
+        message = px4.wait_for("SET_ATTITUDE_TARGET")
+    assert message is not None
+    assert (message.target_system, message.target_component) == (1, 1)
+    ignore = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+              | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE)  # fmt: skip
+    assert message.type_mask == ignore
+    # NED/FRD: roll +0.1 (right down), pitch −0.2 (nose down), yaw = current heading.
+    w, x, y, z = message.q
+    expected = Rotation.from_euler("ZYX", [heading, -0.2, 0.1])
+    assert (Rotation.from_quat([x, y, z, w]).inv() * expected).magnitude() < 1e-6
+    assert message.body_roll_rate == 0.0 and message.body_pitch_rate == 0.0
+    assert message.body_yaw_rate == pytest.approx(-0.3)  # FRD z points down
+    assert message.thrust == pytest.approx(0.45 * 1.2)
+    assert before_ms - 1 <= message.time_boot_ms <= before_ms + 500
+
+
+def test_refuses_to_command_a_vehicle_in_the_wrong_mode() -> None:
+    peer = FakeAutopilot(mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, ARDUCOPTER_LOITER)
+    try:
+        with connect(peer, mode="offboard") as backend:
+            assert backend.flight_mode == "LOITER"
+            command = AttitudeThrustCommand(t=0.0, roll=0.0, pitch=0.0, yaw_rate=0.0, thrust=5.0)
+            with pytest.raises(QuadlandError, match="mode LOITER, not one of"):
+                backend.send(command)
+            assert peer.wait_for("SET_ATTITUDE_TARGET", timeout=0.3) is None
+    finally:
+        peer.close()
+
+
+def test_companion_mode_sends_no_commands(ardupilot: FakeAutopilot) -> None:
+    with connect(ardupilot) as backend:
+        backend.send(AttitudeThrustCommand(t=0.0, roll=0.1, pitch=0.0, yaw_rate=0.0, thrust=9.0))
+        assert ardupilot.wait_for("SET_ATTITUDE_TARGET", timeout=0.3) is None
+        assert ardupilot.wait_for("HEARTBEAT") is not None  # but it does announce itself
+
+
+def test_vehicle_that_does_not_answer_is_one_clear_error() -> None:
+    silent = mavutil.mavlink_connection("udpin:127.0.0.1:0")  # listens, never answers
+    port = silent.port.getsockname()[1]
+    try:
+        started = time.monotonic()
+        with pytest.raises(QuadlandError, match=r"no autopilot heartbeat within 0\.3 s"):
+            MavlinkBackend(f"udpout:127.0.0.1:{port}", MavlinkConfig(connect_timeout_s=0.3))
+        assert time.monotonic() - started < 2.0
+    finally:
+        silent.close()
+
+
+def test_scaled_imu_units_and_frames(ardupilot: FakeAutopilot) -> None:
+    with connect(ardupilot) as backend:
+        # SCALED_IMU: mG and mrad/s, FRD. At rest, level: z reads −1000 mG.
+        ardupilot.send("scaled_imu", 7000, 50, -20, -1000, 10, 20, -30, 0, 0, 0, 0)
+        deadline, imu = time.monotonic() + 2.0, []
+        while not imu and time.monotonic() < deadline:
+            imu = [m for m in backend.poll(backend.now() + 0.01) if isinstance(m, ImuSample)]
+    assert imu, "no IMU sample arrived"
+    g = 9.80665
+    assert np.allclose(imu[0].accel, [0.05 * g, 0.02 * g, 1.0 * g])
+    assert np.allclose(imu[0].gyro, [0.01, -0.02, 0.03])
