@@ -107,11 +107,13 @@ class SoftLandConfig(StrictModel):
 
 
 class TouchdownConfig(StrictModel):
-    """Touchdown when the IMU's z specific force exceeds accel_spike_mps2, or when
-    the height above rest falls below height_m."""
+    """Touchdown: the IMU's z specific force exceeds accel_spike_mps2 (the floor's
+    deceleration), or the vehicle rests: less than height_m above its resting
+    height while sinking slower than rest_speed_mps."""
 
     accel_spike_mps2: float = Field(12.75, gt=0)
     height_m: float = Field(gt=0)
+    rest_speed_mps: float = Field(0.05, gt=0)
 
 
 class EstimateQualityConfig(StrictModel):

@@ -13,7 +13,7 @@ height (``VehicleLimits.rest_height_m``), so "height 0" means "standing on it".
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 from typing import Protocol
 
@@ -93,20 +93,29 @@ def height_above(position_z: float, surface_z: float, vehicle: VehicleLimits) ->
 
 
 def touchdown_reason(
-    imu: ImuSample | None, height: float | None, config: TouchdownConfig
+    imu: ImuSample | None, estimate: StateEstimate | None, height: float | None,
+    config: TouchdownConfig,
 ) -> str | None:
-    """Why the vehicle counts as landed, or None: an IMU z spike or a height below threshold.
+    """Why the vehicle counts as landed, or None: an IMU z spike, or resting.
 
     imu.accel is the specific force in {B} (+g at rest); touching down adds the
-    ground's deceleration on z. height (m above rest) is None without estimate.
+    floor's deceleration on z. Resting: ``height`` (m above rest, None without
+    an estimate) below the threshold while the estimate sinks slower than the
+    rest speed — a height alone would cut the motors in the air.
     """
     if imu is not None and float(imu.accel[2]) > config.accel_spike_mps2:
         return (
             f"IMU z specific force {float(imu.accel[2]):.2f} m/s² above "
             f"{config.accel_spike_mps2:.2f} m/s²"
         )
-    if height is not None and height < config.height_m:
-        return f"height {height:.3f} m below {config.height_m:.3f} m"
+    if estimate is None or height is None or height >= config.height_m:
+        return None
+    sink_speed = -float(estimate.velocity[2])
+    if sink_speed < config.rest_speed_mps:
+        return (
+            f"resting: height {height:.3f} m below {config.height_m:.3f} m, "
+            f"sinking at {sink_speed:.3f} m/s"
+        )
     return None
 
 
@@ -297,8 +306,9 @@ class SoftLand(_ClosedLoop):
     The height set-point starts at the current height and falls at
     v_desc only while the horizontal error is inside the cone R(z); outside it
     the descent pauses (counted in ``pauses``). At z ≤ z_min the thrust is cut
-    to a fraction of the last closed-loop thrust (open loop, level) until a
-    touchdown is detected, which is the success.
+    to a fraction of the last closed-loop thrust, falling at a set rate (open
+    loop; roll and pitch keep holding the site) until a touchdown is detected,
+    which is the success.
     """
 
     def __init__(
@@ -328,27 +338,37 @@ class SoftLand(_ClosedLoop):
             return None
         return height_above(float(estimate.position[2]), float(self.site[2]), self.config.vehicle)
 
-    def _cut_command(self, t: float) -> AttitudeThrustCommand:
+    def _cut_command(self, inputs: ControlInputs) -> AttitudeThrustCommand:
+        """Open-loop thrust; roll and pitch still hold the site horizontally when an
+        estimate is available (level otherwise)."""
         soft_land = self.config.manoeuvres.soft_land
         assert self.cut_t is not None
-        fraction = soft_land.cut_thrust_fraction - soft_land.cut_ramp_per_s * (t - self.cut_t)
-        return level_command(t, self.cut_thrust * max(fraction, 0.0))
+        elapsed = inputs.t - self.cut_t
+        fraction = max(soft_land.cut_thrust_fraction - soft_land.cut_ramp_per_s * elapsed, 0.0)
+        thrust = self.cut_thrust * fraction
+        if inputs.estimate is None:
+            return level_command(inputs.t, thrust)
+        hold = np.array([self.site[0], self.site[1], inputs.estimate.position[2]])
+        attitude = self.fly_to(inputs, inputs.estimate, Setpoint(position=hold, yaw=self.yaw))
+        return replace(attitude, thrust=thrust)
 
     def step(self, inputs: ControlInputs) -> ManoeuvreStep:
         estimate = inputs.estimate
         height = self._height(estimate)
-        landed = touchdown_reason(inputs.imu, height, self.config.manoeuvres.touchdown)
+        landed = touchdown_reason(
+            inputs.imu, inputs.estimate, height, self.config.manoeuvres.touchdown
+        )
         if landed is not None:
             return ManoeuvreStep(level_command(inputs.t, 0.0), ManoeuvreStatus.SUCCEEDED, landed)
         if self.cut_t is not None:
-            return ManoeuvreStep(self._cut_command(inputs.t))
+            return ManoeuvreStep(self._cut_command(inputs))
         if estimate is None or height is None:
             return self.blind_step(inputs)
         soft_land = self.config.manoeuvres.soft_land
         if height <= soft_land.z_min_m:
             self.cut_t = inputs.t
             self.cut_thrust = self.controller.last_thrust
-            return ManoeuvreStep(self._cut_command(inputs.t))
+            return ManoeuvreStep(self._cut_command(inputs))
         if self.height_setpoint is None:
             self.height_setpoint = height
         horizontal_error = float(np.hypot(*(self.site[:2] - estimate.position[:2])))
@@ -379,7 +399,9 @@ class HardLand:
             if inputs.estimate is None
             else height_above(float(inputs.estimate.position[2]), self.surface_z, vehicle)
         )
-        landed = touchdown_reason(inputs.imu, height, self.config.manoeuvres.touchdown)
+        landed = touchdown_reason(
+            inputs.imu, inputs.estimate, height, self.config.manoeuvres.touchdown
+        )
         if landed is not None:
             return ManoeuvreStep(level_command(inputs.t, 0.0), ManoeuvreStatus.SUCCEEDED, landed)
         thrust = self.config.manoeuvres.hard_land_thrust_fraction * vehicle.hover_thrust_n

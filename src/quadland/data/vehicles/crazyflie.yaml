@@ -12,9 +12,11 @@ vehicle:
   rest_height_m: 0.02             # CG above the ground when standing on its legs
 
 position:                         # eq. 9 per axis, outputs in m/s²
-  x: {kp: 8.0, ki: 2.0, kd: 5.0, integral_limit: 1.0, output_limit: 4.0}
-  y: {kp: 8.0, ki: 2.0, kd: 5.0, integral_limit: 1.0, output_limit: 4.0}
-  z: {kp: 12.0, ki: 4.0, kd: 7.0, integral_limit: 2.0, output_limit: 6.0}
+  # gains place each axis' closed-loop poles (eq. 7 linearized, ideal attitude)
+  # at a triple real pole: s³ + kd s² + kp s + ki = (s + λ)³, λ = 2.5 (x, y), 3 (z)
+  x: {kp: 18.75, ki: 15.625, kd: 7.5, integral_limit: 1.0, output_limit: 4.0}
+  y: {kp: 18.75, ki: 15.625, kd: 7.5, integral_limit: 1.0, output_limit: 4.0}
+  z: {kp: 27.0, ki: 27.0, kd: 9.0, integral_limit: 2.0, output_limit: 6.0}
   max_position_error_m: 1.0       # virtual target point (the original clipped to 1 m)
   yaw_kp: 1.0                     # yaw rate per yaw error, 1/s
 
@@ -28,15 +30,16 @@ manoeuvres:
     hover_height_m: 0.8
   soft_land:                      # Algorithm 1
     descent_speed_mps: 0.2
-    z_min_m: 0.03                 # cut thrust below this height above rest
+    z_min_m: 0.02                 # cut thrust below this height above rest
     r_min_m: 0.01                 # cone radius at z_min: R(z) = z·r_min/z_min
     r_max_m: 0.1                  # start descending within 0.1 m at any height
-    cut_thrust_fraction: 0.9      # of the last closed-loop thrust, open loop
+    cut_thrust_fraction: 0.95     # of the last closed-loop thrust, open loop
     cut_ramp_per_s: 0.5           # then falling by this fraction per second
   hard_land_thrust_fraction: 0.85 # of hover thrust, open loop
   touchdown:
     accel_spike_mps2: 12.75       # IMU z specific force on contact
-    height_m: 0.01                # height above rest that counts as landed
+    height_m: 0.01                # resting: below this height above rest...
+    rest_speed_mps: 0.05          # ...while sinking slower than this
   waypoint_tolerance_m: 0.1
   target_lost_after_s: 0.5
 
