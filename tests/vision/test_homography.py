@@ -71,6 +71,29 @@ def test_exact_flow_gives_exact_velocity_and_normal(
     assert estimate.residual_rms < 1e-10
 
 
+def test_weights_keep_exact_flow_exact_and_scale_the_covariance() -> None:
+    rng = np.random.default_rng(15)
+    points = random_points(rng, 30)
+    v, w = np.array([0.1, 0.2, -0.3]), np.array([0.3, 0.0, -0.2])
+    flow = plane_flow(points, v, w, np.array([0.0, 0.1, 1.0]), 0.9)
+    weights = rng.uniform(0.5, 2.0, (30, 1, 1)) * np.eye(2) + rng.uniform(-0.2, 0.2, (30, 2, 2))
+    estimate = solve_continuous_homography(points, flow, w, residual_weights=weights)
+    assert isinstance(estimate, HomographyEstimate)
+    np.testing.assert_allclose(estimate.velocity_over_distance, v / 0.9, atol=1e-10)
+    # Uniform weights of 400 (pixels per normalised unit) with a floor of 1 (px/s) give the
+    # same covariance as no weights with a floor of 1/400.
+    floored = solve_continuous_homography(
+        points,
+        flow,
+        w,
+        residual_weights=400.0 * np.tile(np.eye(2), (30, 1, 1)),
+        flow_sigma_floor=1.0,
+    )
+    plain = solve_continuous_homography(points, flow, w, flow_sigma_floor=1.0 / 400.0)
+    assert isinstance(floored, HomographyEstimate) and isinstance(plain, HomographyEstimate)
+    np.testing.assert_allclose(floored.covariance, plain.covariance, rtol=1e-9)
+
+
 def test_four_points_are_enough() -> None:
     points = np.array([[-0.5, -0.4], [0.6, -0.3], [0.4, 0.5], [-0.3, 0.45]])
     v, w = np.array([0.1, -0.2, 0.3]), np.array([0.05, 0.1, -0.2])

@@ -46,6 +46,8 @@ MIN_POINTS = 4
 #: Smallest ratio of the design matrix' singular values (smallest / largest)
 #: accepted; below it the points are collinear or otherwise degenerate.
 _CONDITION_TOLERANCE = 1e-6
+#: Least doubled area (normalised units²) of each triangle of a RANSAC sample's points.
+_MIN_SAMPLE_AREA = 1e-4
 #: Entries of H (row-major) that are solved for; h₃₃ is fixed to 0 (the gauge λ).
 _SOLVED_ENTRIES = 8
 
@@ -120,7 +122,7 @@ def _homography_from_entries(entries: FloatArray) -> FloatArray:
 def _flow_residuals(homographies: FloatArray, points: FloatArray, flow: FloatArray) -> FloatArray:
     """Flow residuals u − (I − p e₃ᵀ) H p of every point under every H: (K, N, 2)."""
     rays = np.column_stack([points, np.ones(len(points))])
-    mapped = np.einsum("kij,nj->kni", homographies, rays)
+    mapped = np.matmul(homographies, rays.T).transpose(0, 2, 1)
     predicted = mapped[..., :2] - points[None, :, :] * mapped[..., 2:3]
     return flow[None, :, :] - predicted
 
@@ -159,57 +161,98 @@ def _velocity_jacobian(normal: FloatArray, middle_eigenvector: FloatArray) -> Fl
     return jacobian[:, :_SOLVED_ENTRIES]
 
 
+@dataclass(frozen=True)
+class _Problem:
+    """Validated input: points (N, 2), derotated flow (N, 2), residual weights (N, 2, 2)."""
+
+    points: FloatArray
+    flow: FloatArray
+    weights: FloatArray
+
+    def whitened_residuals(self, homographies: FloatArray) -> FloatArray:
+        """Weighted flow residuals of every point under every H (K, 3, 3): (K, N, 2)."""
+        residuals = _flow_residuals(homographies, self.points, self.flow)
+        return np.einsum("nij,knj->kni", self.weights, residuals)
+
+
+def _problem(
+    points: ArrayLike,
+    flow: ArrayLike,
+    angular_velocity_camera: ArrayLike,
+    residual_weights: ArrayLike | None,
+) -> _Problem | NoEstimate:
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    uv = np.asarray(flow, dtype=float).reshape(-1, 2)
+    omega = np.asarray(angular_velocity_camera, dtype=float).reshape(3)
+    count = len(xy)
+    weights = (
+        np.broadcast_to(np.eye(2), (count, 2, 2))
+        if residual_weights is None
+        else np.asarray(residual_weights, dtype=float)
+    )
+    if xy.shape != uv.shape or weights.shape != (count, 2, 2):
+        return NoEstimate(
+            f"{count} points but {len(uv)} flow vectors and weights of shape {weights.shape}",
+            count,
+        )
+    if not all(np.all(np.isfinite(array)) for array in (xy, uv, omega, weights)):
+        return NoEstimate("non-finite points, flow, weights or angular velocity", count)
+    if count < MIN_POINTS:
+        return NoEstimate(f"too few points ({count} < {MIN_POINTS})", count)
+    return _Problem(xy, derotated_flow(xy, uv, omega), weights)
+
+
 def solve_continuous_homography(
     points: ArrayLike,
     flow: ArrayLike,
     angular_velocity_camera: ArrayLike,
     *,
+    residual_weights: ArrayLike | None = None,
     flow_sigma_floor: float = 0.0,
 ) -> HomographyEstimate | NoEstimate:
     """Least-squares continuous homography of all points (one plane assumed).
 
     points: (N, 2) normalised; flow: (N, 2) normalised per second;
     angular_velocity_camera: the camera's own rate in {C}, rad/s.
-    flow_sigma_floor: lower bound on the flow noise (normalised/s) used in
-    the covariance, which otherwise comes from the residuals.
+    residual_weights: (N, 2, 2) matrices taking each point's flow residual
+    into the units in which its noise is isotropic and equal for all points
+    (e.g. the lens Jacobian, pixels per normalised unit); None: identity.
+    flow_sigma_floor: lower bound on that noise (weighted units per second)
+    used in the covariance, which otherwise comes from the residuals.
     Returns :class:`NoEstimate` for fewer than four points, non-finite input
     or degenerate (e.g. collinear) points.
     """
-    xy = np.asarray(points, dtype=float).reshape(-1, 2)
-    uv = np.asarray(flow, dtype=float).reshape(-1, 2)
-    omega = np.asarray(angular_velocity_camera, dtype=float).reshape(3)
-    if xy.shape != uv.shape:
-        return NoEstimate(f"{len(xy)} points but {len(uv)} flow vectors", len(xy))
-    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(uv)) and np.all(np.isfinite(omega))):
-        return NoEstimate("non-finite points, flow or angular velocity", len(xy))
-    return _fit(xy, derotated_flow(xy, uv, omega), np.ones(len(xy), dtype=bool), flow_sigma_floor)
+    problem = _problem(points, flow, angular_velocity_camera, residual_weights)
+    if isinstance(problem, NoEstimate):
+        return problem
+    return _fit(problem, np.ones(len(problem.points), dtype=bool), flow_sigma_floor)
 
 
 def _fit(
-    points: FloatArray, flow: FloatArray, inliers: NDArray[np.bool_], flow_sigma_floor: float
+    problem: _Problem, inliers: NDArray[np.bool_], flow_sigma_floor: float
 ) -> HomographyEstimate | NoEstimate:
-    """Least squares on the inlier points of already derotated flow."""
-    count = int(np.count_nonzero(inliers))
+    """Weighted least squares on the inlier points."""
+    total, count = len(problem.points), int(np.count_nonzero(inliers))
     if count < MIN_POINTS:
-        return NoEstimate(f"too few points ({count} < {MIN_POINTS})", len(points), count)
-    used_points, used_flow = points[inliers], flow[inliers]
-    design = design_matrix(used_points)
+        return NoEstimate(f"too few points ({count} < {MIN_POINTS})", total, count)
+    used_points, weights = problem.points[inliers], problem.weights[inliers]
+    design = np.matmul(weights, design_matrix(used_points).reshape(count, 2, _SOLVED_ENTRIES))
+    design = design.reshape(-1, _SOLVED_ENTRIES)
+    target = np.einsum("nij,nj->ni", weights, problem.flow[inliers]).reshape(-1)
     left, singular, rows_v = np.linalg.svd(design, full_matrices=False)
     if singular[-1] <= _CONDITION_TOLERANCE * singular[0]:
-        return NoEstimate("degenerate points (collinear or coincident)", len(points), count)
-    target = used_flow.reshape(-1)
+        return NoEstimate("degenerate points (collinear or coincident)", total, count)
     entries = rows_v.T @ ((left.T @ target) / singular)
-    gauge = _homography_from_entries(entries)
     residuals = target - design @ entries
     degrees_of_freedom = design.shape[0] - _SOLVED_ENTRIES
     variance = float(residuals @ residuals) / degrees_of_freedom if degrees_of_freedom > 0 else 0.0
     variance = max(variance, flow_sigma_floor**2)
     entries_covariance = (rows_v.T / singular**2) @ rows_v * variance
-    derotated, velocity, normal, middle = decompose(gauge, used_points)
+    derotated, velocity, normal, middle = decompose(_homography_from_entries(entries), used_points)
     jacobian = _velocity_jacobian(normal, middle)
     covariance = jacobian @ entries_covariance @ jacobian.T
     if not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(covariance))):
-        return NoEstimate("numerical failure in the homography solve", len(points), count)
+        return NoEstimate("numerical failure in the homography solve", total, count)
     return HomographyEstimate(
         homography=derotated,
         velocity_over_distance=velocity,
@@ -223,14 +266,26 @@ def _fit(
 def _minimal_sample_homographies(
     points: FloatArray, flow: FloatArray, samples: NDArray[np.intp]
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """H_L of every 4-point sample (K, 3, 3) and a mask of the well-posed ones."""
-    design = design_matrix(points[samples].reshape(-1, 2)).reshape(len(samples), 8, 8)
-    target = flow[samples].reshape(len(samples), 8)
-    singular = np.linalg.svd(design, compute_uv=False)
-    well_posed = singular[:, -1] > _CONDITION_TOLERANCE * singular[:, 0]
+    """H_L of every 4-point sample (K, 3, 3) and a mask of the well-posed ones.
+
+    A sample with three nearly collinear points (twice their triangle's area
+    below ``_MIN_SAMPLE_AREA``) is not solved. Four points determine H_L
+    exactly, so weights do not change it.
+    """
+    corners = points[samples]
+    edges = corners[:, :, None, :] - corners[:, None, :, :]
+    areas = [
+        np.abs(edges[:, b, a, 0] * edges[:, c, a, 1] - edges[:, b, a, 1] * edges[:, c, a, 0])
+        for a, b, c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
+    ]
+    well_posed = np.min(areas, axis=0) > _MIN_SAMPLE_AREA
+    design = design_matrix(corners.reshape(-1, 2)).reshape(len(samples), 8, 8)
     design[~well_posed] = np.eye(_SOLVED_ENTRIES)
-    entries = np.linalg.solve(design, target[..., None])[..., 0]
-    return _homography_from_entries(entries), well_posed
+    try:
+        entries = np.linalg.solve(design, flow[samples].reshape(len(samples), 8, 1))[..., 0]
+    except np.linalg.LinAlgError:  # an exactly singular sample the area test let through
+        return np.zeros((len(samples), 3, 3)), np.zeros(len(samples), dtype=bool)
+    return _homography_from_entries(entries), well_posed & np.all(np.isfinite(entries), axis=1)
 
 
 def ransac_continuous_homography(
@@ -243,56 +298,45 @@ def ransac_continuous_homography(
     iterations: int = 64,
     min_inliers: int = 8,
     min_inlier_fraction: float = 0.0,
+    residual_weights: ArrayLike | None = None,
     flow_sigma_floor: float = 0.0,
 ) -> HomographyEstimate | NoEstimate:
     """The continuous homography of the dominant plane among the points (RANSAC).
 
     Hypotheses come from ``iterations`` random 4-point samples (drawn from
-    ``rng``); each is scored by the truncated squared flow residual (MSAC)
-    with ``threshold`` in normalised units per second; the best one's
-    inliers are refitted by least squares twice (re-selecting the inliers
-    in between). Fewer than ``max(min_inliers, min_inlier_fraction · N)``
-    inliers gives :class:`NoEstimate`. Other arguments as
-    :func:`solve_continuous_homography`.
+    ``rng``); each is scored by the truncated squared weighted flow residual
+    (MSAC) with ``threshold`` in weighted units per second; the best one's
+    inliers are refitted by least squares, the inliers re-selected under
+    the refit, and refitted again. Fewer than
+    ``max(min_inliers, min_inlier_fraction · N)`` inliers gives
+    :class:`NoEstimate`. Other arguments as :func:`solve_continuous_homography`.
     """
-    xy = np.asarray(points, dtype=float).reshape(-1, 2)
-    uv = np.asarray(flow, dtype=float).reshape(-1, 2)
-    omega = np.asarray(angular_velocity_camera, dtype=float).reshape(3)
-    count = len(xy)
-    if xy.shape != uv.shape:
-        return NoEstimate(f"{count} points but {len(uv)} flow vectors", count)
-    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(uv)) and np.all(np.isfinite(omega))):
-        return NoEstimate("non-finite points, flow or angular velocity", count)
-    if count < MIN_POINTS:
-        return NoEstimate(f"too few points ({count} < {MIN_POINTS})", count)
+    problem = _problem(points, flow, angular_velocity_camera, residual_weights)
+    if isinstance(problem, NoEstimate):
+        return problem
+    count = len(problem.points)
     required = max(min_inliers, int(np.ceil(min_inlier_fraction * count)), MIN_POINTS)
-    derotated = derotated_flow(xy, uv, omega)
     samples = np.argsort(rng.random((iterations, count)), axis=1)[:, :MIN_POINTS]
-    homographies, well_posed = _minimal_sample_homographies(xy, derotated, samples)
-    squared = np.sum(_flow_residuals(homographies, xy, derotated) ** 2, axis=-1)
+    homographies, well_posed = _minimal_sample_homographies(problem.points, problem.flow, samples)
+    squared = np.sum(problem.whitened_residuals(homographies) ** 2, axis=-1)
     cost = np.minimum(squared, threshold**2).sum(axis=1)
     cost[~well_posed] = np.inf
     if not np.any(np.isfinite(cost)):
         return NoEstimate("degenerate points (collinear or coincident)", count)
     inliers = squared[int(np.argmin(cost))] < threshold**2
-    first = _fit_inliers(xy, derotated, inliers, required, flow_sigma_floor)
+    first = _fit_inliers(problem, inliers, required, flow_sigma_floor)
     if isinstance(first, NoEstimate):
         return first
-    residuals = _flow_residuals(first.homography[None], xy, derotated)[0]
-    return _fit_inliers(
-        xy, derotated, np.sum(residuals**2, axis=-1) < threshold**2, required, flow_sigma_floor
-    )
+    residuals = problem.whitened_residuals(first.homography[None])[0]
+    inliers = np.sum(residuals**2, axis=-1) < threshold**2
+    return _fit_inliers(problem, inliers, required, flow_sigma_floor)
 
 
 def _fit_inliers(
-    points: FloatArray,
-    flow: FloatArray,
-    inliers: NDArray[np.bool_],
-    required: int,
-    flow_sigma_floor: float,
+    problem: _Problem, inliers: NDArray[np.bool_], required: int, flow_sigma_floor: float
 ) -> HomographyEstimate | NoEstimate:
     """:func:`_fit` on the inliers, or NoEstimate when fewer than ``required`` remain."""
     count = int(np.count_nonzero(inliers))
     if count < required:
-        return NoEstimate(f"too few inliers ({count} < {required})", len(points), count)
-    return _fit(points, flow, inliers, flow_sigma_floor)
+        return NoEstimate(f"too few inliers ({count} < {required})", len(problem.points), count)
+    return _fit(problem, inliers, flow_sigma_floor)
