@@ -85,7 +85,7 @@ def test_kinematic_imu_follows_the_trajectory() -> None:
     assert np.abs((gyro - expected).mean(axis=0)).max() < 0.02
     truth = sink.truths[250]
     accel = np.array([s.accel for s in sink.imu[240:260]]).mean(axis=0)
-    gravity_body = truth.rotation.T @ (truth.acceleration + [0.0, 0.0, 9.81])
+    gravity_body = truth.rotation.T @ (truth.acceleration + np.array([0.0, 0.0, 9.81]))
     np.testing.assert_allclose(accel, gravity_body, atol=0.1)
 
 
@@ -119,6 +119,7 @@ def test_hover_thrust_holds_the_vehicle() -> None:
     )
     sink = run(config)
     final = sink.truths[-1]
-    np.testing.assert_allclose(final.position, [0.0, 0.0, 0.75], atol=1e-3)
+    # Ground effect at 0.75 m adds 6e-5 of thrust: a couple of mm over 2 s.
+    np.testing.assert_allclose(final.position, [0.0, 0.0, 0.75], atol=4e-3)
     assert all(c.thrust == pytest.approx(0.032 * 9.81, rel=0.05) for c in sink.commands)
     np.testing.assert_allclose(final.rotation, euler_to_matrix(0, 0, 0), atol=1e-6)

@@ -38,7 +38,7 @@ def _render_times(
     seed: int, frames: int, progress: ProgressCallback | None, total: int
 ) -> tuple[list[float], list[float]]:
     camera = crazyflie_fx798t()
-    world = World.from_config(
+    world = World(
         WorldConfig(
             ground=GroundConfig(seed=seed),
             markers=[MarkerConfig(design="proposed", size_m=0.2)],
@@ -46,7 +46,7 @@ def _render_times(
     )
     renderer = Renderer(camera, world, RenderConfig(), seed=seed)
     trajectory = Table4Trajectory()
-    ground = np.ascontiguousarray(world.ground_texture)
+    ground = world.ground.image
     render_ms: list[float] = []
     warp_ms: list[float] = []
     for index in range(frames):

@@ -17,7 +17,12 @@ from rich.console import Console
 from quadland.errors import QuadlandError
 
 #: Modules of this package that add commands to the app.
-COMMAND_MODULES = ("quadland.cli.bench", "quadland.cli.camera")
+COMMAND_MODULES = (
+    "quadland.cli.bench",
+    "quadland.cli.camera",
+    "quadland.cli.sim",
+    "quadland.cli.marker",
+)
 
 console = Console()
 error_console = Console(stderr=True)
@@ -57,14 +62,14 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except (typer.Exit, SystemExit) as stop:
         return int(getattr(stop, "exit_code", getattr(stop, "code", 0)) or 0)
-    except Exception as error:  # click usage errors carry their own message
-        import click
-
-        if isinstance(error, click.ClickException):
+    except typer.Abort:
+        return 1
+    except Exception as error:
+        # Usage errors (bad flag, unknown command) print their own message; typer
+        # raises click's (or its vendored copy's) exceptions, both with show().
+        if hasattr(error, "show") and hasattr(error, "exit_code"):
             error.show()
-            return error.exit_code
-        if isinstance(error, click.exceptions.Abort):
-            return 1
+            return int(error.exit_code)
         raise
     return 0
 

@@ -16,6 +16,7 @@ Scenario files shipped with the package are found by name (``hover``,
 
 from __future__ import annotations
 
+import math
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Literal
@@ -67,7 +68,9 @@ class KinematicSource(StrictModel):
     period_s: float = Field(10.0, gt=0, description="table4: period of the motion, s.")
     mean_height_m: float = Field(1.2, gt=0, description="table4: mean height, m.")
     height_amplitude_m: float = Field(1.0, ge=0, description="table4: height swing, m.")
-    tilt_rad: float = Field(0.349066, ge=0, lt=1.5, description="table4: roll/pitch swing.")
+    tilt_rad: float = Field(
+        math.radians(20.0), ge=0, lt=1.5, description="table4: roll/pitch swing, rad."
+    )
     position_m: Vector3 = Field((0.0, 0.0, 1.0), description="static: body position, m.")
     attitude_rad: Vector3 = Field((0.0, 0.0, 0.0), description="static: roll, pitch, yaw.")
 

@@ -180,7 +180,7 @@ class Simulator:
         seeds = np.random.SeedSequence(scenario.seed).spawn(4)
         imu_rng, wind_rng, drop_rng, render_seed = (np.random.default_rng(s) for s in seeds)
         self.camera: CameraModel = scenario_camera(scenario, base_dir)
-        self.world = World.from_config(scenario.world, base_dir)
+        self.world = World(scenario.world, base_dir)
         camera_config = scenario.sensors.camera
         self.renderer = (
             Renderer(self.camera, self.world, camera_config.render,
@@ -312,7 +312,11 @@ class Simulator:
         exposure_start = self._next_frame * self._frame_period
         if t < exposure_start + self._exposure - 1e-12 or self._attitude is None:
             return
-        in_exposure = [s for s in self._exposure_truths if s.t >= exposure_start - 1e-12]
+        exposure_end = exposure_start + self._exposure
+        in_exposure = [
+            s for s in self._exposure_truths
+            if exposure_start - 1e-12 <= s.t <= exposure_end + 1e-12
+        ]  # fmt: skip
         # The frame's time is that of its middle physics sample, so the recorded
         # truth is exact for it.
         mid_truth = in_exposure[len(in_exposure) // 2]
@@ -321,7 +325,12 @@ class Simulator:
         self.frames_dropped += dropped
         image = None
         if not dropped:
-            image = self.renderer.render([self.camera_pose(s) for s in in_exposure], mid_truth.t)
+            # The physics samples nearest to the renderer's blur sample times.
+            times = np.array([s.t for s in in_exposure])
+            wanted = self.renderer.config.exposure_times(mid_truth.t)
+            nearest = np.abs(times[None, :] - wanted[:, None]).argmin(axis=1)
+            poses = [self.camera_pose(in_exposure[i]) for i in nearest]
+            image = self.renderer.render(poses, mid_truth.t)
         if sink is not None:
             sink.on_frame(image, FrameRecord(
                 t=mid_truth.t,

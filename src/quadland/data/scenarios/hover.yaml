@@ -10,7 +10,7 @@ initial: {position_m: [0.0, 0.0, 0.75], yaw_rad: 0.0}
 world:
   ground: {texture: procedural, seed: 1}
   markers:
-    - {design: proposed, size_m: 0.2, position_m: [0.0, 0.0], yaw_rad: 0.0, on: ground}
+    - {design: proposed, size_m: 0.2, position_m: [0.0, 0.0], yaw_rad: 0.0}
 sensors:
   imu: {rate_hz: 500}
   camera: {camera: crazyflie_fx798t, rate_hz: 30}
