@@ -60,6 +60,7 @@ from quadland.messages import (
 from quadland.vehicles.base import SensorMessage, VehicleBackend
 from quadland.vehicles.cameras import ThreadedCamera
 from quadland.vehicles.clock import ClockOffset
+from quadland.vehicles.live import LiveInbox
 
 # LANDING_TARGET's position fields are MAVLink 2 extensions: speak MAVLink 2.
 os.environ["MAVLINK20"] = "1"
@@ -163,12 +164,8 @@ class MavlinkBackend(VehicleBackend):
         self.url = url
         self._clock = clock
         self._started = clock()
-        self._camera_reader = camera if isinstance(camera, ThreadedCamera) else None
-        self._camera_model = camera.camera if isinstance(camera, ThreadedCamera) else camera
-        self._lock = threading.Lock()
+        self._inbox = LiveInbox(camera, clock)
         self._send_lock = threading.Lock()
-        self._stop = threading.Event()
-        self._inbox: list[SensorMessage] = []
         self._clocks: dict[str, ClockOffset] = {}
         self._attitude: Attitude | None = None
         self._local_ned: FloatArray | None = None
@@ -227,19 +224,13 @@ class MavlinkBackend(VehicleBackend):
     # ---------------------------------------------------------- interface
     @property
     def camera(self) -> CameraModel | None:
-        return self._camera_model
+        return self._inbox.camera_model
 
     def now(self) -> float:
         return self._clock()
 
     def poll(self, until: float) -> list[SensorMessage]:
-        while not self._stop.is_set() and self._clock() < until:
-            time.sleep(min(0.002, max(0.0, until - self._clock())))
-        with self._lock:
-            messages, self._inbox = self._inbox, []
-        if self._camera_reader is not None:
-            messages.extend(self._camera_reader.drain())
-        return sorted(messages, key=lambda m: m.t)
+        return self._inbox.poll(until)
 
     def send(self, command: AttitudeThrustCommand) -> None:
         """SET_ATTITUDE_TARGET in offboard mode; nothing in companion mode.
@@ -287,9 +278,8 @@ class MavlinkBackend(VehicleBackend):
             return
         yaw = fix.yaw if fix.yaw is not None else attitude.yaw
         offset_frd = pad_offset_body_frd(fix, attitude.roll, attitude.pitch, yaw)
-        rotation_body_camera = (
-            self._camera_model.rotation_body_camera if self._camera_model else R_BC_DOWNWARD
-        )
+        camera = self._inbox.camera_model
+        rotation_body_camera = camera.rotation_body_camera if camera else R_BC_DOWNWARD
         angle_x, angle_y = image_angles(offset_frd, rotation_body_camera)
         if self.config.autopilot == "px4":
             if self._local_ned is None:
@@ -333,11 +323,9 @@ class MavlinkBackend(VehicleBackend):
         logger.warning("emergency stop: force-disarm sent to the autopilot")
 
     def close(self) -> None:
-        self._stop.set()
+        self._inbox.close()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=2.0)
-        if self._camera_reader is not None:
-            self._camera_reader.close()
         self._link.close()
 
     # ----------------------------------------------------------- receiving
@@ -347,7 +335,7 @@ class MavlinkBackend(VehicleBackend):
             logger.warning(text)
 
     def _run(self) -> None:
-        while not self._stop.is_set():
+        while not self._inbox.closed.is_set():
             now = self._clock()
             if now - self._last_heartbeat_out >= self.config.heartbeat_period_s:
                 self._last_heartbeat_out = now
@@ -383,27 +371,23 @@ class MavlinkBackend(VehicleBackend):
             t = self._sensed_at(kind, message.time_boot_ms * 1e-3, arrival)
             attitude = attitude_from_mavlink(t, message.roll, message.pitch, message.yaw)
             self._attitude = attitude
-            self._queue(attitude)
+            self._inbox.put(attitude)
         elif kind == "HIGHRES_IMU":
             self._highres_seen = True
             t = self._sensed_at(kind, message.time_usec * 1e-6, arrival)
             gyro = [message.xgyro, message.ygyro, message.zgyro]
             accel = [message.xacc, message.yacc, message.zacc]
-            self._queue(ImuSample(t, FLU_TO_FRD @ gyro, FLU_TO_FRD @ accel))
+            self._inbox.put(ImuSample(t, FLU_TO_FRD @ gyro, FLU_TO_FRD @ accel))
         elif kind == "SCALED_IMU" and not self._highres_seen:
             t = self._sensed_at(kind, message.time_boot_ms * 1e-3, arrival)
             gyro = np.array([message.xgyro, message.ygyro, message.zgyro]) * 1e-3  # mrad/s
             accel = np.array([message.xacc, message.yacc, message.zacc]) * (
                 STANDARD_GRAVITY * 1e-3  # mG
             )
-            self._queue(ImuSample(t, FLU_TO_FRD @ gyro, FLU_TO_FRD @ accel))
+            self._inbox.put(ImuSample(t, FLU_TO_FRD @ gyro, FLU_TO_FRD @ accel))
         elif kind == "LOCAL_POSITION_NED":
             self._local_ned = np.array([message.x, message.y, message.z], dtype=float)
         elif kind == "TIMESYNC" and message.tc1 == 0:
             # PX4 asks for our time: answer with it (ns) and echo its stamp.
             with self._send_lock:
                 self._link.mav.timesync_send(int(arrival * 1e9), message.ts1)
-
-    def _queue(self, message: SensorMessage) -> None:
-        with self._lock:
-            self._inbox.append(message)
