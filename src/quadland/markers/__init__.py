@@ -9,7 +9,7 @@ Designs (geometry in units of the outer size S, origin at the center, y up):
 
 * ``modified_h``: a black H on white whose horizontal bar is moved upward, so
   its orientation is unambiguous over [−π, π] (thesis §5.3.1, Strategy I/II).
-* ``circle``: a black disc of radius 0.45 S on white (Strategy III).
+* ``circle``: a black disc of radius 0.4 S on white (Strategy III).
 * ``proposed``: the black disc with a white modified H inside (Fig. 13,
   Strategy IV): the disc gives translation and height, the H gives yaw.
 * ``apriltag`` (or ``apriltag:ID``): tag36h11 with a one-cell white quiet zone,
@@ -33,7 +33,7 @@ from quadland.errors import QuadlandError
 #: Upper bound on the supersampled canvas' side, px (keeps memory bounded).
 _MAX_CANVAS = 8192
 #: Supersampling factor for anti-aliased edges.
-_SUPERSAMPLE = 4
+_SUPERSAMPLE = 8
 _BLACK = 0
 _WHITE = 255
 
@@ -43,16 +43,16 @@ H_LEG_X = (0.15, 0.35)
 H_HALF_HEIGHT = 0.4
 H_BAR_Y = (0.1, 0.3)
 #: Radius of the circle / proposed disc, units of S.
-DISC_RADIUS = 0.45
+DISC_RADIUS = 0.4
 #: Scale of the white H inside the proposed disc.
-PROPOSED_H_SCALE = 0.55
+PROPOSED_H_SCALE = 0.5
 #: Nested design: levels, scale between levels, disc, window and key geometry.
 NESTED_LEVELS = 3
 NESTED_RATIO = 0.2
-NESTED_DISC_RADIUS = 0.47
+NESTED_DISC_RADIUS = 0.4
 NESTED_WINDOW_RADIUS = 0.12
-NESTED_KEY_RADIUS = 0.06
-NESTED_KEY_DISTANCE = 0.3
+NESTED_KEY_RADIUS = 0.05
+NESTED_KEY_DISTANCE = 0.26
 NESTED_KEY_SPACING_RAD = np.deg2rad(28.0)
 #: AprilTag: cells across the black square and the one-cell white quiet zone.
 APRILTAG_FAMILY = "tag36h11"
@@ -116,29 +116,38 @@ def parse_design(design: str) -> DesignSpec:
 
 # ------------------------------------------------------------------ drawing
 class _Canvas:
-    """A supersampled white canvas addressed in marker units (origin center, y up)."""
+    """A supersampled white canvas addressed in marker units (origin center, y up).
+
+    A sub-pixel is painted when its center lies inside a shape, so after
+    averaging each pixel holds its exact area coverage (to 1/factor²).
+    """
+
+    _ROWS_PER_CHUNK = 512
 
     def __init__(self, side: int) -> None:
         self.side = side
         self.image = np.full((side, side), _WHITE, dtype=np.uint8)
-
-    def to_pixels(self, points: NDArray[np.float64]) -> NDArray[np.int32]:
-        """Marker units → pixel corners scaled for cv2's fixed-point ``shift``."""
-        u = (points[:, 0] + 0.5) * self.side
-        v = (0.5 - points[:, 1]) * self.side
-        return np.round(np.column_stack([u, v]) * (1 << 4)).astype(np.int32)
+        centers = (np.arange(side, dtype=np.float32) + 0.5) / side - 0.5
+        self.x = centers  # column centers, marker units
+        self.y = -centers  # row centers: row 0 is the top (+y)
 
     def rectangle(self, x: tuple[float, float], y: tuple[float, float], color: int) -> None:
-        corners = np.array([[x[0], y[0]], [x[1], y[0]], [x[1], y[1]], [x[0], y[1]]])
-        # cv2 fills a polygon between pixel centers; widen by half a pixel each side.
-        half = 0.5 / self.side
-        corners += np.array([[-half, -half], [half, -half], [half, half], [-half, half]])
-        cv2.fillPoly(self.image, [self.to_pixels(corners)], color, lineType=cv2.LINE_8, shift=4)
+        columns = (self.x >= x[0]) & (self.x < x[1])
+        rows = (self.y >= y[0]) & (self.y < y[1])
+        self.image[np.ix_(rows, columns)] = color
 
     def disc(self, center: tuple[float, float], radius: float, color: int) -> None:
-        c = self.to_pixels(np.array([center], dtype=float))[0]
-        r = round(radius * self.side * (1 << 4))
-        cv2.circle(self.image, (int(c[0]), int(c[1])), r, color, -1, cv2.LINE_8, shift=4)
+        columns = np.flatnonzero(np.abs(self.x - center[0]) < radius)
+        rows = np.flatnonzero(np.abs(self.y - center[1]) < radius)
+        if columns.size == 0 or rows.size == 0:
+            return
+        c0, c1 = columns[0], columns[-1] + 1
+        dx2 = (self.x[c0:c1] - center[0]) ** 2
+        for start in range(rows[0], rows[-1] + 1, self._ROWS_PER_CHUNK):
+            stop = min(start + self._ROWS_PER_CHUNK, rows[-1] + 1)
+            dy2 = (self.y[start:stop, None] - center[1]) ** 2
+            inside = dy2 + dx2[None, :] < radius**2
+            self.image[start:stop, c0:c1][inside] = color
 
 
 def _draw_h(canvas: _Canvas, center: tuple[float, float], scale: float, color: int) -> None:
@@ -152,18 +161,6 @@ def _draw_h(canvas: _Canvas, center: tuple[float, float], scale: float, color: i
         (cy + H_BAR_Y[0] * scale, cy + H_BAR_Y[1] * scale),
         color,
     )
-
-
-def modified_h_area_centroid() -> tuple[float, float]:
-    """Area and centroid height of the modified H at scale 1 (units of S², S).
-
-    The H's bounding box is centered on the marker; the raised bar moves the
-    area centroid up (+y) by the returned amount.
-    """
-    inner, outer = H_LEG_X
-    legs = 2.0 * (outer - inner) * 2.0 * H_HALF_HEIGHT
-    bar = 2.0 * inner * (H_BAR_Y[1] - H_BAR_Y[0])
-    return legs + bar, bar * 0.5 * (H_BAR_Y[0] + H_BAR_Y[1]) / (legs + bar)
 
 
 def _draw_modified_h(canvas: _Canvas) -> None:
@@ -270,7 +267,6 @@ __all__ = [
     "MarkerDesign",
     "apriltag_cells",
     "marker_image",
-    "modified_h_area_centroid",
     "nested_key_angles",
     "nested_level_image",
     "parse_design",
