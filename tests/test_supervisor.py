@@ -150,3 +150,27 @@ def test_operator_commands_are_checked():
         OperatorCommand(Event.SOFT_LAND, points=((0.0, 1.0),))
     command = OperatorCommand(Event.GO_TO_POINT, points=([1, 2, 3],))
     assert command.points == ((1.0, 2.0, 3.0),)
+
+
+def test_estimate_quality_rules():
+    import numpy as np
+
+    from quadland.control.config import EstimateQualityConfig
+    from quadland.messages import Attitude, StateEstimate
+    from quadland.supervisor import estimate_problem
+
+    config = EstimateQualityConfig(max_position_variance_m2=1.0, max_age_s=0.1)
+
+    def estimate(z=0.5, variance=0.01, t=10.0, valid=True):
+        covariance = np.eye(6) * 0.01
+        covariance[2, 2] = variance
+        return StateEstimate(t, np.array([0.0, 0.0, z]), np.zeros(3),
+                             Attitude(t, 0.0, 0.0, 0.0), covariance, valid)  # fmt: skip
+
+    assert estimate_problem(estimate(), 10.05, config) is None
+    assert "no state estimate" in estimate_problem(None, 10.0, config)
+    assert "invalid" in estimate_problem(estimate(valid=False), 10.0, config)
+    assert "variances" in estimate_problem(estimate(variance=1.2), 10.0, config)
+    # z − σ_z must stay above zero: 0.05 m with σ 0.1 m is not enough
+    assert "sigma" in estimate_problem(estimate(z=0.05, variance=0.01), 10.0, config)
+    assert "old" in estimate_problem(estimate(), 10.2, config)
