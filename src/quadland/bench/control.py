@@ -337,6 +337,9 @@ def run(
     notes = {
         "feedback": "ground truth; ideal accelerometer for touchdown detection",
         "wind": f"gusts σ {GUSTS.gust_std[0]} m/s per axis, τ {GUSTS.gust_time_constant} s",
+        "hover": f"RMS over {HOVER_WINDOW_S:.0f} s after {HOVER_SETTLE_S:.0f} s of settling",
+        "waypoints": "1 m square at 0.6 m; RMS z from the command to the last waypoint",
+        "tracking": f"circle r = {CIRCLE_RADIUS_M} m, ω = 2π/8 rad/s; RMS after the first lap",
         "landing": f"{trials} trials from 0.75 m away at 0.75 m; error at rest after touchdown",
     }
     if plot_dir is not None:
