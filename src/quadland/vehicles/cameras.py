@@ -92,6 +92,24 @@ def parse_capture_spec(spec: str | int) -> tuple[int | str, int]:
     return text, cv2.CAP_ANY
 
 
+def open_capture(spec: str | int) -> cv2.VideoCapture:
+    """An opened cv2.VideoCapture, or one clear QuadlandError (OpenCV's own warnings muted)."""
+    argument, api = parse_capture_spec(spec)
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        capture = cv2.VideoCapture(argument, api)
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+    if not capture.isOpened():
+        capture.release()
+        raise QuadlandError(
+            f"camera {spec}: cannot open it; check that the device is plugged in "
+            "and not used by another program"
+        )
+    return capture
+
+
 class VideoCaptureSource(CameraSource):
     """Frames from any ``cv2.VideoCapture``: a device index, a video file or a GStreamer string.
 
@@ -120,13 +138,7 @@ class VideoCaptureSource(CameraSource):
                 "a video file or a GStreamer pipeline"
             )
         self._use_file_time = use_file_time and self._is_file
-        self._capture = cv2.VideoCapture(argument, api)
-        if not self._capture.isOpened():
-            self._capture.release()
-            raise QuadlandError(
-                f"camera {self.spec}: cannot open it; check that the device is plugged in "
-                "and not used by another program"
-            )
+        self._capture = open_capture(spec)
 
     def read(self) -> CameraFrame | None:
         if not self._capture.grab():
