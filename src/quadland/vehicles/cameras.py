@@ -131,13 +131,14 @@ class VideoCaptureSource(CameraSource):
         self._clock = clock
         self._latency_s = latency_s
         argument, api = parse_capture_spec(spec)
-        self._is_file = isinstance(argument, str) and api == cv2.CAP_ANY
-        if self._is_file and not Path(str(argument)).is_file():
+        # A path (a video file or /dev/videoN), not a pipeline or a stream URL.
+        is_path = isinstance(argument, str) and api == cv2.CAP_ANY and "://" not in argument
+        if is_path and not Path(str(argument)).exists():
             raise QuadlandError(
                 f"camera {self.spec}: no such device or file; give a device index (0, 1 …), "
-                "a video file or a GStreamer pipeline"
+                "a video file, a stream URL or a GStreamer pipeline"
             )
-        self._use_file_time = use_file_time and self._is_file
+        self._use_file_time = use_file_time and is_path and Path(str(argument)).is_file()
         self._capture = open_capture(spec)
 
     def read(self) -> CameraFrame | None:
