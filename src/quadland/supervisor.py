@@ -399,14 +399,14 @@ class Supervisor:
         return MotorsOff()
 
     def _hover_point(self, transition: Transition, points: FloatArray | None) -> FloatArray:
+        """The commanded point, else the take-off point after a take-off, the last
+        waypoint on arrival, or where the vehicle is now."""
         if points is not None:
             return points[0]
         if transition.source is FlightState.TAKE_OFF and self._take_off_point is not None:
             return self._take_off_point
-        if transition.source is FlightState.GO_TO_POINT:
-            previous = self.manoeuvre
-            if isinstance(previous, GoTo):
-                return previous.waypoints[-1]
+        if transition.trigger.event is Event.ARRIVED and isinstance(self.manoeuvre, GoTo):
+            return self.manoeuvre.waypoints[-1]
         return self._current_position()
 
 

@@ -154,3 +154,19 @@ def test_random_operators_and_estimate_dropouts_never_break_the_loop(steps):
             assert command.thrust == 0.0
     for transition in flight.supervisor.history:
         assert transition.trigger.reason
+
+
+def test_hover_command_on_the_way_holds_where_the_vehicle_is():
+    flight = Harness()
+    flight.submit(Event.TAKE_OFF)
+    flight.fly(8.0, until=FlightState.HOVER)
+    flight.submit(Event.GO_TO_POINT, points=((3.0, 0.0, 0.8),))
+    flight.fly(1.5)
+    flight.submit(Event.HOVER)
+    flight.fly(DT)
+    stop = flight.plant.position.copy()
+    flight.fly(6.0)
+    assert 0.2 < stop[0] < 2.5
+    assert abs(flight.plant.position[0] - stop[0]) < 0.5  # braked near where it was told
+    hover = flight.supervisor.manoeuvre
+    np.testing.assert_allclose(hover.setpoint.position, stop, atol=0.02)

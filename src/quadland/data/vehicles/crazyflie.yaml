@@ -17,7 +17,8 @@ position:                         # eq. 9 per axis, outputs in m/s²
   x: {kp: 18.75, ki: 15.625, kd: 7.5, integral_limit: 1.0, output_limit: 4.0}
   y: {kp: 18.75, ki: 15.625, kd: 7.5, integral_limit: 1.0, output_limit: 4.0}
   z: {kp: 27.0, ki: 27.0, kd: 9.0, integral_limit: 2.0, output_limit: 6.0}
-  max_position_error_m: 1.0       # virtual target point (the original clipped to 1 m)
+  max_position_error_m: 0.5       # virtual target point: cruise speed ≈ kp·0.5/kd (1.25 m/s in x, y;
+                                  # the original clipped to 1 m with softer gains)
   yaw_kp: 1.0                     # yaw rate per yaw error, 1/s
 
 manoeuvres:
