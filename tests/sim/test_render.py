@@ -345,3 +345,36 @@ def test_bad_camera_poses_are_input_errors() -> None:
         renderer.render([], 0.0)
     with pytest.raises(InputDataError):
         renderer.render([(np.eye(2), np.zeros(3))], 0.0)
+
+
+def test_platform_beyond_the_horizon_leaves_no_mirrored_ghost() -> None:
+    # A 40 m platform 0.2 m up, seen from 1 m with the camera pitched 75°: its plane's
+    # horizon crosses the image; above it only sky, never a mirrored copy of the platform.
+    platform = {"size_m": [40.0, 40.0], "height_m": 0.2, "gray": 60}
+    world = World(WorldConfig.model_validate({"ground": {"extent_m": 3.0}, "platform": platform}))
+    camera = crazyflie_fx798t()
+    config = NOISELESS.model_copy(update={"sky_gray": 222})
+    rotation_wc = euler_to_matrix(0.0, 1.3, 0.0) @ R_BC_DOWNWARD
+    pose = (rotation_wc, np.array([0.0, 0.0, 1.0]))
+    image = Renderer(camera, world, config).render_ideal([pose], 0.0)
+    rays = camera.pixel_rays()
+    valid = np.all(np.isfinite(rays), axis=2)
+    up = np.einsum("ij,hwj->hwi", rotation_wc, np.dstack([rays, np.ones(rays.shape[:2])]))[..., 2]
+    # Rays falling by less than 0.8/20 meet the platform plane beyond its 20 m half-size.
+    on_platform = valid & (up < -0.06)
+    assert np.all(image[valid & (up > 0.02)] == 222)
+    assert on_platform.sum() > 1000 and np.all(image[on_platform] == 60)
+
+
+def test_named_marker_design_renders_where_project_points_puts_it() -> None:
+    pupil_apriltags = pytest.importorskip("pupil_apriltags")
+    world = World(WorldConfig.model_validate({"markers": [{"design": "apriltag", "size_m": 0.15}]}))
+    assert world.markers[0].texture.width_m == pytest.approx(0.15)
+    camera = vrep_512()
+    pose = camera_pose(0.6, 0.1, -0.15, 0.5, np.zeros(3), (0.1, -0.05))
+    image = Renderer(camera, world, NOISELESS).render_ideal([pose], 0.0)
+    detections = pupil_apriltags.Detector(families="tag36h11").detect(image)
+    assert len(detections) == 1
+    # pupil-apriltags counts pixels from their corner: +0.5 px from OpenCV's centers.
+    center = np.asarray(detections[0].center) - 0.5
+    assert np.linalg.norm(center - project(camera, pose, np.zeros((1, 3)))[0]) < 0.5

@@ -14,12 +14,12 @@ their image and with sub-pixel, anti-aliased edges. Rays that miss a plane
 (:meth:`CameraModel.valid_pixels`) show the lens' dark rim, never a folded
 image.
 
-The photometric model turns that ideal image (reflectance 0–255) into the
-frame a sensor delivers: averaging over the exposure (motion blur), then in
-output units (DN) O = V(r) · 255 · (gain · I / 255)^(1/gamma) with V the
-vignetting, and Gaussian noise of variance ``read_noise_std² +
-shot_noise_gain · O`` (a Poisson-Gaussian noise level in DN), then optional
-JPEG compression. The noise of a frame depends only on the renderer's seed
+The photometric model turns that ideal image (reflectance I, 0–255) into
+the frame a sensor delivers: averaging over the exposure (motion blur), the
+vignetting V(r) on the light, then in output units (DN)
+O = 255 · (gain · V · I / 255)^(1/gamma) plus Gaussian noise of variance
+``read_noise_std² + shot_noise_gain · O`` (a Poisson-Gaussian noise level
+in DN), then optional JPEG compression. The noise of a frame depends only on the renderer's seed
 and the frame time: the same seed and time give the same frame.
 """
 
@@ -86,8 +86,12 @@ class RenderConfig(StrictModel):
 
         Evenly spread over the exposure and centred on t (one sample: t itself).
         """
-        fractions = (np.arange(self.blur_samples) + 0.5) / self.blur_samples - 0.5
-        return t + self.exposure_s * fractions
+        return t + exposure_offsets(self.blur_samples, self.exposure_s)
+
+
+def exposure_offsets(count: int, exposure_s: float) -> FloatArray:
+    """Offsets (s) from the frame time of ``count`` samples evenly spread over an exposure."""
+    return exposure_s * ((np.arange(count) + 0.5) / count - 0.5)
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,6 +145,8 @@ class Renderer:
         self._ray_hull = _hull_points(rays[valid])
         self._ray_area = _ray_area_per_pixel(self._rays, valid)
         self._fold_radius, _ = camera.fold_radius
+        self._full_box_samples: tuple[FloatArray, FloatArray] | None = None
+        self._full_box_samples = self._level_samples(self._full_box())
         self._ground = _Surface.of(world.ground, bounded=False)
         self._markers = tuple(_Surface.of(marker.texture, bounded=True) for marker in world.markers)
         self._platform = (
@@ -149,6 +155,9 @@ class Renderer:
             else None
         )
         self._tone = self._tone_curve()
+        self._noise_std = np.sqrt(
+            self.config.read_noise_std**2 + self.config.shot_noise_gain * self._tone
+        ).astype(np.float32)
         self._vignette = self._vignette_map()
         # Standard-normal noise, twice the frame in each direction: a frame takes
         # a window at a per-frame random offset (and sign) chosen from (seed, t).
@@ -156,6 +165,13 @@ class Renderer:
         self._noise_bank = bank_rng.standard_normal(
             (2 * camera.height, 2 * camera.width), dtype=np.float32
         )
+        # Work buffers, reused by every frame (a renderer is not thread-safe).
+        shape = (camera.height, camera.width)
+        self._maps = np.empty((*shape, 2), dtype=np.float32)
+        self._geometry = np.empty(shape, dtype=np.uint8)
+        self._light = np.empty(shape, dtype=np.uint8)
+        self._signal = np.empty(shape, dtype=np.float32)
+        self._noise = np.empty(shape, dtype=np.float32)
 
     # ------------------------------------------------------------------ frames
     def render(self, camera_poses: Sequence[CameraPose], t: float) -> Image:
@@ -165,17 +181,14 @@ class Renderer:
         over the exposure (one pose: no motion blur). R_WC's columns are the
         camera axes (OpenCV) in {W}; p_WC its optical center in {W}, m.
         """
-        ideal = self._render_geometry(camera_poses, t)
-        signal = cv2.LUT(ideal, self._tone)
-        cv2.multiply(signal, self._vignette, dst=signal)
+        geometry = self._render_geometry(camera_poses, t)
+        light = cv2.multiply(geometry, self._vignette, dst=self._light, scale=1.0 / 255.0)
+        signal = cv2.LUT(light, self._tone, dst=self._signal)
+        noise = cv2.LUT(light, self._noise_std, dst=self._noise)
+        standard_noise, sign = self._frame_noise(t)
+        cv2.multiply(noise, standard_noise, dst=noise, scale=sign)
+        frame = cv2.add(signal, noise, dtype=cv2.CV_8U)
         config = self.config
-        noise_std = cv2.addWeighted(
-            signal, config.shot_noise_gain, signal, 0.0, config.read_noise_std**2
-        )
-        cv2.sqrt(noise_std, dst=noise_std)
-        noise, sign = self._frame_noise(t)
-        cv2.multiply(noise_std, noise, dst=noise_std, scale=sign)
-        frame = cv2.add(signal, noise_std, dtype=cv2.CV_8U)
         if config.jpeg_quality is not None:
             _, encoded = cv2.imencode(
                 ".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, config.jpeg_quality]
@@ -195,15 +208,14 @@ class Renderer:
             raise InputDataError("render: give at least one camera pose")
         if len(poses) == 1:
             return self._render_pose(*poses[0], t)
-        exposure = self.config.exposure_s
-        fractions = (np.arange(len(poses)) + 0.5) / len(poses) - 0.5
+        offsets = exposure_offsets(len(poses), self.config.exposure_s)
         total = np.zeros((self.camera.height, self.camera.width), dtype=np.float32)
-        for (rotation, position), fraction in zip(poses, fractions, strict=True):
-            cv2.accumulate(self._render_pose(rotation, position, t + exposure * fraction), total)
+        for (rotation, position), offset in zip(poses, offsets, strict=True):
+            cv2.accumulate(self._render_pose(rotation, position, t + offset), total)
         return cv2.convertScaleAbs(total, alpha=1.0 / len(poses))
 
     def _render_pose(self, rotation_wc: FloatArray, position_wc: FloatArray, t: float) -> Image:
-        image = np.empty((self.camera.height, self.camera.width), dtype=np.uint8)
+        image = self._geometry
         self._draw(image, self._ground, np.eye(3), np.zeros(3), rotation_wc, position_wc)
         on_platform = []
         for index, surface in enumerate(self._markers):
@@ -234,10 +246,10 @@ class Renderer:
         """Draw a horizontal textured plane (frame {S} at R_WS, p_WS) into ``image``, in place."""
         if position_wc[2] - position_ws[2] < _MIN_PLANE_DISTANCE_M:
             return  # the camera is at or below the plane: it sees its underside
-        rotation_cs = rotation_wc.T @ rotation_ws
-        translation_cs = rotation_wc.T @ (position_ws - position_wc)
-        # Plane point (x, y, 1) → camera point X_C = [r1 r2 t] (x, y, 1); X_C / Z_C is the ray.
-        ray_from_plane = np.column_stack([rotation_cs[:, 0], rotation_cs[:, 1], translation_cs])
+        # Plane point (x, y, 1) → camera point X_C = [r1 r2 t] (x, y, 1); X_C / Z_C is the ray
+        # (r1, r2: the plane's axes in {C}; t: its origin in {C}).
+        ray_from_plane = rotation_wc.T @ rotation_ws
+        ray_from_plane[:, 2] = rotation_wc.T @ (position_ws - position_wc)
         texel_from_ray = surface.texel_from_plane @ np.linalg.inv(ray_from_plane)
         # Third row · (x, y, 1) = 1 / Z_C: positive where the ray meets the plane in front.
         all_in_front = bool(
@@ -250,7 +262,9 @@ class Renderer:
         rays = self._rays[top:bottom, left:right]
         level = self._mipmap_level(surface, texel_from_ray, box)
         scale = np.diag([0.5**level, 0.5**level, 1.0])
-        maps = cv2.perspectiveTransform(rays, scale @ texel_from_ray)
+        maps = cv2.perspectiveTransform(
+            rays, scale @ texel_from_ray, dst=self._maps[top:bottom, left:right]
+        )
         target = image[top:bottom, left:right]
         behind = None if all_in_front else _behind(rays, texel_from_ray[2])
         if behind is not None:
@@ -300,15 +314,11 @@ class Renderer:
         """The pyramid level whose texels best match the pixels' footprint on the plane.
 
         Footprint: level-0 texels per pixel, sqrt |det J| of the pixel → texel map, the
-        median over a grid of sample pixels in ``box`` that see the plane. For a
+        geometric mean over a grid of sample pixels in ``box`` that see the plane. For a
         homography M, det ∂texel/∂ray = det M / w³ with w its third row · (ray, 1).
         """
-        top, bottom, left, right = box
-        rows = np.linspace(top, bottom - 1, _LEVEL_GRID).astype(int)
-        cols = np.linspace(left, right - 1, _LEVEL_GRID).astype(int)
-        rays = self._rays[rows[:, None], cols[None, :]].reshape(-1, 2).astype(float)
-        ray_area = self._ray_area[rows[:, None], cols[None, :]].ravel()
-        mapped = rays @ texel_from_ray[:, :2].T + texel_from_ray[:, 2]
+        rays, ray_area = self._level_samples(box)
+        mapped = rays @ texel_from_ray.T
         w = mapped[:, 2]
         keep = (w > 0) & (ray_area > 0)
         if surface.bounded:
@@ -318,19 +328,31 @@ class Renderer:
         if not np.any(keep):
             return 0
         area = abs(np.linalg.det(texel_from_ray)) * ray_area[keep] / w[keep] ** 3
-        footprint = float(np.sqrt(np.median(area)))
-        level = round(np.log2(max(footprint, 1.0)))
+        log2_footprint = 0.5 * float(np.log2(area).mean())  # of the geometric mean
+        level = max(round(log2_footprint), 0)
         return min(level, len(surface.texture.pyramid) - 1)
+
+    def _level_samples(self, box: tuple[int, int, int, int]) -> tuple[FloatArray, FloatArray]:
+        """Rays (n, 3; homogeneous) and ray areas (n,) of a grid of sample pixels in a box."""
+        if box == self._full_box() and self._full_box_samples is not None:
+            return self._full_box_samples
+        top, bottom, left, right = box
+        steps = np.arange(_LEVEL_GRID)
+        rows = top + (bottom - 1 - top) * steps // (_LEVEL_GRID - 1)
+        cols = left + (right - 1 - left) * steps // (_LEVEL_GRID - 1)
+        rays = self._rays[rows[:, None], cols[None, :]].reshape(-1, 2)
+        ray_area = self._ray_area[rows[:, None], cols[None, :]].ravel()
+        return np.column_stack([rays, np.ones(len(rays))]), ray_area
 
     # ------------------------------------------------------------- photometry
     def _tone_curve(self) -> NDArray[np.float32]:
-        """Output level (DN, before vignetting, unclipped) of each ideal level 0–255."""
+        """Output level (DN, unclipped) of each light level 0–255 reaching the sensor."""
         levels = np.arange(256, dtype=float) / 255.0
         tone = 255.0 * (self.config.gain * levels) ** (1.0 / self.config.gamma)
         return tone.astype(np.float32).reshape(1, 256)
 
-    def _vignette_map(self) -> NDArray[np.float32]:
-        """Per-pixel factor on the output level: the falloff through the tone curve; 0 on the rim.
+    def _vignette_map(self) -> NDArray[np.uint8]:
+        """Fraction of the scene's light reaching each pixel, ×255; 0 on the lens' rim.
 
         Light falls as 1 − vignetting·(r / r_edge)², r the distorted normalised radius and
         r_edge the lens' valid radius (or the frame's corner for a lens without fold).
@@ -341,8 +363,7 @@ class Renderer:
         _, fold_distorted = camera.fold_radius
         edge = fold_distorted if np.isfinite(fold_distorted) else float(radius.max())
         light = np.clip(1.0 - self.config.vignetting * (radius / edge) ** 2, 0.0, 1.0)
-        factor = light ** (1.0 / self.config.gamma)
-        return np.where(self._valid, factor, 0.0).astype(np.float32)
+        return np.where(self._valid, np.round(255.0 * light), 0).astype(np.uint8)
 
     def _frame_noise(self, t: float) -> tuple[NDArray[np.float32], float]:
         """A standard-normal noise window and a sign, chosen by hashing (seed, t in µs)."""
