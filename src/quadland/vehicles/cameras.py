@@ -131,9 +131,10 @@ class VideoCaptureSource(CameraSource):
         self._clock = clock
         self._latency_s = latency_s
         argument, api = parse_capture_spec(spec)
-        # A path (a video file or /dev/videoN), not a pipeline or a stream URL.
+        # A path (a video file or /dev/videoN), not a pipeline, a stream URL or an
+        # image-sequence pattern (frames/%06d.png).
         is_path = isinstance(argument, str) and api == cv2.CAP_ANY and "://" not in argument
-        if is_path and not Path(str(argument)).exists():
+        if is_path and "%" not in str(argument) and not Path(str(argument)).exists():
             raise QuadlandError(
                 f"camera {self.spec}: no such device or file; give a device index (0, 1 …), "
                 "a video file, a stream URL or a GStreamer pipeline"
@@ -213,6 +214,12 @@ class ThreadedCamera:
     @property
     def alive(self) -> bool:
         return self._thread.is_alive()
+
+    @property
+    def has_frames(self) -> bool:
+        """True when frames are waiting to be drained."""
+        with self._lock:
+            return bool(self._frames)
 
     def _run(self) -> None:
         while not self._stop.is_set():

@@ -203,6 +203,11 @@ class MavlinkBackend(VehicleBackend):
         return self._mode
 
     @property
+    def has_local_position(self) -> bool:
+        """True once the autopilot has sent LOCAL_POSITION_NED (PX4 landing targets need it)."""
+        return self._local_ned is not None
+
+    @property
     def link_alive(self) -> bool:
         return self._clock() - self._last_heartbeat_in < self.config.link_timeout_s
 
