@@ -257,18 +257,18 @@ class MavlinkBackend(VehicleBackend):
         yaw = attitude.yaw if attitude is not None else 0.0
         target = self._target or (1, 1)
         time_boot_ms = int((self._clock() - self._started) * 1000.0) & 0xFFFFFFFF
-        with self._send_lock:
-            self._link.mav.set_attitude_target_send(
-                time_boot_ms,
-                target[0],
-                target[1],
-                ATTITUDE_TYPE_MASK,
-                quaternion_ned_frd(command.roll, command.pitch, yaw),
-                0.0,
-                0.0,
-                -command.yaw_rate,  # body z is down in FRD
-                normalized_thrust(command.thrust, self.config),
-            )
+        self._write(
+            "set_attitude_target",
+            time_boot_ms,
+            target[0],
+            target[1],
+            ATTITUDE_TYPE_MASK,
+            quaternion_ned_frd(command.roll, command.pitch, yaw),
+            0.0,
+            0.0,
+            -command.yaw_rate,  # body z is down in FRD
+            normalized_thrust(command.thrust, self.config),
+        )
 
     def send_landing_target(self, fix: LandmarkFix) -> None:
         """One LANDING_TARGET for a landmark fix (see the module notes for the frames).
@@ -299,32 +299,31 @@ class MavlinkBackend(VehicleBackend):
         else:
             position = offset_frd
             frame = mavlink.MAV_FRAME_BODY_FRD
-        with self._send_lock:
-            self._link.mav.landing_target_send(
-                round(fix.t * 1e6),
-                self.config.target_number,
-                frame,
-                angle_x,
-                angle_y,
-                float(np.linalg.norm(offset_frd)),
-                0.0,
-                0.0,
-                float(position[0]),
-                float(position[1]),
-                float(position[2]),
-                [1.0, 0.0, 0.0, 0.0],
-                mavlink.LANDING_TARGET_TYPE_VISION_FIDUCIAL,
-                1,
-            )
+        self._write(
+            "landing_target",
+            round(fix.t * 1e6),
+            self.config.target_number,
+            frame,
+            angle_x,
+            angle_y,
+            float(np.linalg.norm(offset_frd)),
+            0.0,
+            0.0,
+            float(position[0]),
+            float(position[1]),
+            float(position[2]),
+            [1.0, 0.0, 0.0, 0.0],
+            mavlink.LANDING_TARGET_TYPE_VISION_FIDUCIAL,
+            1,
+        )
 
     def emergency_stop(self) -> None:
         """Force-disarm (MAV_CMD_COMPONENT_ARM_DISARM, param2 = 21196): motors stop in flight."""
         target = self._target or (1, 1)
-        with self._send_lock:
-            self._link.mav.command_long_send(
-                target[0], target[1], mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
-                0.0, FORCE_DISARM_MAGIC, 0.0, 0.0, 0.0, 0.0, 0.0,
-            )  # fmt: skip
+        self._write(
+            "command_long", target[0], target[1], mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+            0.0, FORCE_DISARM_MAGIC, 0.0, 0.0, 0.0, 0.0, 0.0,
+        )  # fmt: skip
         logger.warning("emergency stop: force-disarm sent to the autopilot")
 
     def close(self) -> None:
@@ -334,6 +333,14 @@ class MavlinkBackend(VehicleBackend):
         self._link.close()
 
     # ----------------------------------------------------------- receiving
+    def _write(self, message: str, *fields: Any) -> None:
+        """Send one message (``heartbeat`` → ``mav.heartbeat_send``); a link error is logged."""
+        try:
+            with self._send_lock:
+                getattr(self._link.mav, f"{message}_send")(*fields)
+        except OSError as error:  # a serial port unplugged, a network down
+            self._warn_once("write-error", f"MAVLink link error while sending: {error}")
+
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
             self._warned.add(key)
@@ -344,11 +351,10 @@ class MavlinkBackend(VehicleBackend):
             now = self._clock()
             if now - self._last_heartbeat_out >= self.config.heartbeat_period_s:
                 self._last_heartbeat_out = now
-                with self._send_lock:
-                    self._link.mav.heartbeat_send(
-                        mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
-                        mavlink.MAV_STATE_ACTIVE,
-                    )  # fmt: skip
+                self._write(
+                    "heartbeat", mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                    mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE,
+                )  # fmt: skip
             try:
                 message = self._link.recv_match(blocking=True, timeout=0.05)
             except OSError as error:  # a serial port unplugged, a socket closed
@@ -394,5 +400,4 @@ class MavlinkBackend(VehicleBackend):
             self._local_ned = np.array([message.x, message.y, message.z], dtype=float)
         elif kind == "TIMESYNC" and message.tc1 == 0:
             # PX4 asks for our time: answer with it (ns) and echo its stamp.
-            with self._send_lock:
-                self._link.mav.timesync_send(int(arrival * 1e9), message.ts1)
+            self._write("timesync", int(arrival * 1e9), message.ts1)
