@@ -23,6 +23,7 @@ ProgressCallback = Callable[[int, int], None]
 #: Suite name → module path. A new suite is one module plus one line here.
 SUITES: dict[str, str] = {
     "sim": "quadland.bench.sim",
+    "control": "quadland.bench.control",
 }
 
 

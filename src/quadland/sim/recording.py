@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import csv
 import io
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
@@ -77,16 +78,35 @@ class FrameRecord:
     truth: GroundTruth
 
 
-def truth_row(truth: GroundTruth) -> list[float]:
-    quat = Rotation.from_matrix(truth.rotation).as_quat()
+#: Rows buffered per stream before they are written (quaternions are then
+#: converted in one vectorised call instead of one scipy call per row).
+_FLUSH_ROWS = 5000
+_PNG_PARAMS = [
+    cv2.IMWRITE_PNG_COMPRESSION, 1,
+    cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+]  # fmt: skip
+
+
+def _truth_values(truth: GroundTruth) -> list[float]:
+    """A truth row with R_WB flattened in place of the quaternion (converted at flush)."""
     return [
-        truth.t, *truth.position, *truth.velocity, *truth.acceleration, *quat,
-        *truth.angular_velocity, float(truth.on_ground),
+        truth.t, *truth.position, *truth.velocity, *truth.acceleration,
+        *truth.rotation.ravel(), *truth.angular_velocity, float(truth.on_ground),
     ]  # fmt: skip
 
 
+def _truth_rows(values: list[list[float]]) -> np.ndarray:
+    table = np.asarray(values, dtype=float)
+    quats = Rotation.from_matrix(table[:, 10:19].reshape(-1, 3, 3)).as_quat()
+    return np.hstack([table[:, :10], quats, table[:, 19:]])
+
+
 class RecordingWriter:
-    """Writes a recording folder as a simulation runs (a simulation sink)."""
+    """Writes a recording folder as a simulation runs (a simulation sink).
+
+    Images are encoded on a background thread (OpenCV releases the GIL), so
+    the simulation goes on while a frame is compressed.
+    """
 
     def __init__(self, folder: str | Path, camera: CameraModel, meta: dict[str, Any]) -> None:
         self.folder = Path(folder)
@@ -100,8 +120,10 @@ class RecordingWriter:
         meta = {"layout_version": LAYOUT_VERSION, "quadland_version": __version__, **meta}
         (self.folder / "meta.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
         self._files: dict[str, TextIO] = {}
-        self._writers: dict[str, Any] = {}
+        self._rows: dict[str, list[list[Any]]] = {}
         self._frame_index = 0
+        self._image_writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="png")
+        self._pending: list[Future[bool]] = []
         for name, columns in (
             ("frames", FRAME_COLUMNS), ("imu", IMU_COLUMNS), ("attitude", ATTITUDE_COLUMNS),
             ("commands", COMMAND_COLUMNS), ("ground_truth", TRUTH_COLUMNS),
@@ -110,50 +132,79 @@ class RecordingWriter:
 
     def _open(self, name: str, columns: tuple[str, ...]) -> None:
         handle = (self.folder / f"{name}.csv").open("w", newline="")
-        writer = csv.writer(handle)
-        writer.writerow(columns)
-        self._files[name], self._writers[name] = handle, writer
+        csv.writer(handle).writerow(columns)
+        self._files[name], self._rows[name] = handle, []
+
+    def _append(self, name: str, row: list[Any]) -> None:
+        rows = self._rows[name]
+        rows.append(row)
+        if len(rows) >= _FLUSH_ROWS:
+            self._flush(name)
+
+    def _flush(self, name: str) -> None:
+        rows = self._rows[name]
+        if not rows:
+            return
+        table = _truth_rows(rows) if name == "ground_truth" else rows
+        csv.writer(self._files[name]).writerows(
+            [[repr(float(v)) if not isinstance(v, str) else v for v in row] for row in table]
+        )
+        rows.clear()
 
     # ----------------------------------------------------------- sink methods
     def on_imu(self, sample: ImuSample, attitude: Attitude) -> None:
-        self._writers["imu"].writerow([sample.t, *sample.gyro, *sample.accel])
-        row = [attitude.t, attitude.roll, attitude.pitch, attitude.yaw]
-        self._writers["attitude"].writerow(row)
+        self._append("imu", [sample.t, *sample.gyro, *sample.accel])
+        self._append("attitude", [attitude.t, attitude.roll, attitude.pitch, attitude.yaw])
 
     def on_range(self, sample: RangeSample) -> None:
-        if "range" not in self._writers:
+        if "range" not in self._rows:
             self._open("range", RANGE_COLUMNS)
-        self._writers["range"].writerow([sample.t, sample.distance])
+        self._append("range", [sample.t, sample.distance])
 
     def on_command(self, command: AttitudeThrustCommand) -> None:
-        self._writers["commands"].writerow(
-            [command.t, command.roll, command.pitch, command.yaw_rate, command.thrust]
+        self._append(
+            "commands", [command.t, command.roll, command.pitch, command.yaw_rate, command.thrust]
         )
 
     def on_truth(self, truth: GroundTruth) -> None:
-        self._writers["ground_truth"].writerow(truth_row(truth))
+        self._append("ground_truth", _truth_values(truth))
 
     def on_frame(self, image: np.ndarray | None, record: FrameRecord) -> None:
         """Write a frame (``image`` None when it was dropped)."""
         relative = ""
         if image is not None:
             relative = f"frames/{self._frame_index:06d}.png"
-            cv2.imwrite(str(self.folder / relative), image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+            self._pending.append(
+                self._image_writer.submit(
+                    cv2.imwrite, str(self.folder / relative), image, _PNG_PARAMS
+                )
+            )
         self._frame_index += 1
         roll, pitch, yaw = matrix_to_euler(record.truth.rotation)
         attitude = record.attitude
-        self._writers["frames"].writerow(
+        self._append(
+            "frames",
             [
                 record.t, record.t_delivered, relative, attitude.roll, attitude.pitch,
                 attitude.yaw, *record.mean_gyro, record.camera_height,
                 *record.truth.position, roll, pitch, yaw,
-            ]
-        )
+            ],
+        )  # fmt: skip
 
     def close(self) -> None:
-        for handle in self._files.values():
+        """Finish every pending image and write what is buffered."""
+        self._image_writer.shutdown(wait=True)
+        failed = sum(not future.result() for future in self._pending)
+        self._pending.clear()
+        for name, handle in self._files.items():
+            self._flush(name)
             handle.close()
         self._files.clear()
+        if failed:
+            raise InputDataError(
+                f"recording {self.folder}: {failed} frame images could not be written; "
+                "check the free disk space"
+            )
 
     def __enter__(self) -> RecordingWriter:
         return self

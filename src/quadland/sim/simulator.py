@@ -167,7 +167,7 @@ def build_pilot(scenario: Scenario, hover_thrust: float) -> Pilot | None:
     if isinstance(source, SetpointsSource):
         from quadland.sim.pilots import SetpointPilot
 
-        return SetpointPilot(source, scenario.vehicle)
+        return SetpointPilot(source)
     return None
 
 

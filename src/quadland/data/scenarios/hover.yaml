@@ -14,7 +14,9 @@ world:
 sensors:
   imu: {rate_hz: 500}
   camera: {camera: crazyflie_fx798t, rate_hz: 30}
+wind: {mean_velocity: [0.0, 0.0, 0.0], gust_std: 0.3, gust_time_constant: 2.0}
 source:
-  kind: commands
-  commands:
-    - {t_s: 0.0, thrust_hover_fraction: 1.0}
+  kind: setpoints
+  control_rate_hz: 100
+  setpoints:
+    - {t_s: 0.0, position_m: [0.0, 0.0, 0.75], yaw_rad: 0.0}

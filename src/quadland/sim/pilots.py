@@ -1,0 +1,51 @@
+"""Pilots that fly a simulated vehicle on ground truth (no estimation in the loop).
+
+They stand in for the pipeline when a scenario only needs the vehicle to go
+somewhere (the hover demo, benchmarks of the simulator itself), the way the
+thesis validated its controller under motion capture (§6.1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadland.control.config import default_control_config
+from quadland.control.position import PositionController, Setpoint
+from quadland.geometry import matrix_to_euler
+from quadland.messages import Attitude, AttitudeThrustCommand, GroundTruth, StateEstimate
+from quadland.sim.scenarios import SetpointsSource
+
+
+def estimate_from_truth(truth: GroundTruth) -> StateEstimate:
+    """A perfect state estimate: the ground truth, zero covariance, valid."""
+    roll, pitch, yaw = matrix_to_euler(truth.rotation)
+    return StateEstimate(
+        t=truth.t,
+        position=truth.position,
+        velocity=truth.velocity,
+        attitude=Attitude(truth.t, roll, pitch, yaw),
+        covariance=np.zeros((6, 6)),
+        valid=True,
+    )
+
+
+class SetpointPilot:
+    """Flies timed position/yaw set-points with the position controller on ground truth."""
+
+    def __init__(self, source: SetpointsSource) -> None:
+        config = default_control_config()
+        self.controller = PositionController(config.position, config.vehicle)
+        ordered = sorted(source.setpoints, key=lambda s: s.t_s)
+        self._times = [s.t_s for s in ordered]
+        self._setpoints = [
+            Setpoint(position=np.array(s.position_m, dtype=float), yaw=s.yaw_rad) for s in ordered
+        ]
+        self._last_t: float | None = None
+
+    def command(self, truth: GroundTruth) -> AttitudeThrustCommand:
+        index = max(int(np.searchsorted(self._times, truth.t, side="right")) - 1, 0)
+        dt = 0.0 if self._last_t is None else truth.t - self._last_t
+        self._last_t = truth.t
+        return self.controller.command(
+            truth.t, dt, estimate_from_truth(truth), self._setpoints[index]
+        )
