@@ -123,3 +123,18 @@ def test_hover_thrust_holds_the_vehicle() -> None:
     np.testing.assert_allclose(final.position, [0.0, 0.0, 0.75], atol=4e-3)
     assert all(c.thrust == pytest.approx(0.032 * 9.81, rel=0.05) for c in sink.commands)
     np.testing.assert_allclose(final.rotation, euler_to_matrix(0, 0, 0), atol=1e-6)
+
+
+def test_shipped_hover_holds_position_on_ground_truth() -> None:
+    from quadland.sim.scenarios import load_scenario
+
+    hover, base_dir = load_scenario("hover")
+    data = hover.model_dump(mode="json")
+    data["duration_s"] = 6.0
+    data["sensors"]["camera"]["enabled"] = False
+    sink = CollectingSink()
+    Simulator(model_from_data(data, Scenario, "hover"), base_dir).run(sink)
+    positions = np.array([truth.position for truth in sink.truths[1000:]])  # after 2 s
+    rms = np.sqrt(np.mean((positions - [0.0, 0.0, 0.75]) ** 2, axis=0))
+    assert np.all(rms < 0.02), rms
+    assert len(sink.commands) == 601  # the 100 Hz controller over 6 s
