@@ -199,14 +199,17 @@ def test_identical_seeds_identical_frames_and_different_seeds_different_noise(
     files: dict[str, str],
 ) -> None:
     world = World(
-        WorldConfig.model_validate({"markers": [{"image": files["marker"], "size_m": 0.2}]})
+        WorldConfig.model_validate(
+            {"ground": {"extent_m": 3.0}, "markers": [{"image": files["marker"], "size_m": 0.2}]}
+        )
     )
     camera = crazyflie_fx798t()
     pose = camera_pose(0.8, 0.1, 0.05, 0.3, np.zeros(3), (0.0, 0.0))
-    first = Renderer(camera, world, seed=7).render([pose], 1.0)
+    renderer = Renderer(camera, world, seed=7)
+    first = renderer.render([pose], 1.0)
+    next_frame = renderer.render([pose], 1.0 + 1 / 30)
     again = Renderer(camera, world, seed=7).render([pose], 1.0)
     other_seed = Renderer(camera, world, seed=8).render([pose], 1.0)
-    next_frame = Renderer(camera, world, seed=7).render([pose], 1.0 + 1 / 30)
     assert np.array_equal(first, again)
     assert not np.array_equal(first, other_seed)
     assert not np.array_equal(first, next_frame)
@@ -283,7 +286,9 @@ def test_far_checker_keeps_its_mean_without_moire(tmp_path: Path) -> None:
 
 def test_motion_blur_is_the_average_over_the_exposure(files: dict[str, str]) -> None:
     world = World(
-        WorldConfig.model_validate({"markers": [{"image": files["marker"], "size_m": 0.3}]})
+        WorldConfig.model_validate(
+            {"ground": {"extent_m": 3.0}, "markers": [{"image": files["marker"], "size_m": 0.3}]}
+        )
     )
     camera = crazyflie_fx798t()
     renderer = Renderer(camera, world, NOISELESS)
@@ -368,7 +373,8 @@ def test_platform_beyond_the_horizon_leaves_no_mirrored_ghost() -> None:
 
 def test_named_marker_design_renders_where_project_points_puts_it() -> None:
     pupil_apriltags = pytest.importorskip("pupil_apriltags")
-    world = World(WorldConfig.model_validate({"markers": [{"design": "apriltag", "size_m": 0.15}]}))
+    config = {"ground": {"extent_m": 3.0}, "markers": [{"design": "apriltag", "size_m": 0.15}]}
+    world = World(WorldConfig.model_validate(config))
     assert world.markers[0].texture.width_m == pytest.approx(0.15)
     camera = vrep_512()
     pose = camera_pose(0.6, 0.1, -0.15, 0.5, np.zeros(3), (0.1, -0.05))

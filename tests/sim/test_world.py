@@ -22,7 +22,10 @@ def marker_file(folder: Path, name: str = "marker.png", shape: tuple[int, int] =
 
 
 def world_with_platform(motion: dict, yaw: float = 0.4) -> World:
-    config = {"platform": {"position_m": [1.0, -0.5], "yaw_rad": yaw, "height_m": 0.25}}
+    config = {
+        "ground": {"extent_m": 1.0},
+        "platform": {"position_m": [1.0, -0.5], "yaw_rad": yaw, "height_m": 0.25},
+    }
     config["platform"]["motion"] = motion
     return World(model_from_data(config, WorldConfig, "world.yaml"))
 
@@ -80,6 +83,7 @@ def test_marker_pose_composes_platform_and_marker_offsets(tmp_path: Path) -> Non
     }
     ground_marker = {"image": marker_file(tmp_path), "size_m": 0.2, "position_m": [2.0, 1.0]}
     config = {
+        "ground": {"extent_m": 1.0},
         "markers": [marker, ground_marker],
         "platform": {
             "position_m": [1.0, 0.0],
@@ -101,7 +105,7 @@ def test_marker_pose_composes_platform_and_marker_offsets(tmp_path: Path) -> Non
 # ----------------------------------------------------------------- textures
 def test_image_paths_resolve_against_the_base_directory(tmp_path: Path) -> None:
     marker_file(tmp_path, "tall.png", shape=(60, 30))
-    config = {"markers": [{"image": "tall.png", "size_m": 0.2}]}
+    config = {"ground": {"extent_m": 1.0}, "markers": [{"image": "tall.png", "size_m": 0.2}]}
     world = World(model_from_data(config, WorldConfig, "w.yaml"), base_dir=tmp_path)
     texture = world.markers[0].texture
     assert texture.width_m == pytest.approx(0.2)

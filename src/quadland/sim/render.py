@@ -9,22 +9,28 @@ so a far or tilted view does not alias. One ``cv2.perspectiveTransform`` and
 one ``cv2.remap`` per plane: no intermediate pinhole image, no second
 interpolation. Planes are drawn back to front (ground, ground markers,
 platform, platform markers); bounded ones only inside the bounding box of
-their image and with sub-pixel, anti-aliased edges. Rays that miss a plane
-(beyond its horizon) show the sky; pixels beyond the lens' fold radius
+their image and with sub-pixel, anti-aliased edges, the endless ground in
+bands that skip most of the rim. Rays that miss a plane (beyond its
+horizon) show the sky; pixels beyond the lens' fold radius
 (:meth:`CameraModel.valid_pixels`) show the lens' dark rim, never a folded
-image.
+image. The mipmap level is chosen per plane and frame (the geometric mean
+footprint over the view), so a strongly tilted view still aliases near its
+horizon.
 
 The photometric model turns that ideal image (reflectance I, 0–255) into
 the frame a sensor delivers: averaging over the exposure (motion blur), the
 vignetting V(r) on the light, then in output units (DN)
 O = 255 · (gain · V · I / 255)^(1/gamma) plus Gaussian noise of variance
 ``read_noise_std² + shot_noise_gain · O`` (a Poisson-Gaussian noise level
-in DN), then optional JPEG compression. The noise of a frame depends only on the renderer's seed
-and the frame time: the same seed and time give the same frame.
+in DN), then optional JPEG compression. The noise is a window of a seeded
+bank of standard-normal values, at an offset and sign hashed from (seed,
+frame time): the same seed and time give the same frame, and a frame costs
+no fresh random numbers.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -46,6 +52,8 @@ logger = logging.getLogger(__name__)
 Image = NDArray[np.uint8]
 CameraPose = tuple[ArrayLike, ArrayLike]
 
+#: Horizontal bands in which the ground is drawn, to skip most of the lens' dark rim.
+_RIM_BANDS = 8
 #: Sample pixels per side of the grid that picks a plane's mipmap level.
 _LEVEL_GRID = 9
 #: Points per edge used to bound a plane's image; margin around it, px.
@@ -64,9 +72,9 @@ class RenderConfig(StrictModel):
     ``exposure_s``: shutter time; a frame averages ``blur_samples`` camera
     poses spread over it (see :meth:`exposure_times`). ``read_noise_std``:
     noise std, DN; ``shot_noise_gain``: noise variance per DN of signal.
-    ``gain`` and ``gamma``: O = 255 · (gain · I/255)^(1/gamma) for an
-    ideal level I. ``vignetting``: fraction of light lost at the edge of the
-    lens' valid disc (quadratic falloff in the radius). ``jpeg_quality``:
+    ``gain`` and ``gamma``: O = 255 · (gain · V · I/255)^(1/gamma) for an
+    ideal level I and vignetting factor V. ``vignetting``: fraction of light
+    lost at the edge of the lens' valid disc (quadratic falloff in the radius). ``jpeg_quality``:
     1–100 to compress each frame, or None. ``sky_gray``: the level shown
     where a ray misses the ground (above the horizon).
     """
@@ -145,6 +153,7 @@ class Renderer:
         self._ray_hull = _hull_points(rays[valid])
         self._ray_area = _ray_area_per_pixel(self._rays, valid)
         self._fold_radius, _ = camera.fold_radius
+        self._valid_bands = _bands_covering(valid)
         self._full_box_samples: tuple[FloatArray, FloatArray] | None = None
         self._full_box_samples = self._level_samples(self._full_box())
         self._ground = _Surface.of(world.ground, bounded=False)
@@ -255,30 +264,29 @@ class Renderer:
         all_in_front = bool(
             np.all(self._ray_hull @ texel_from_ray[2, :2] + texel_from_ray[2, 2] > 0)
         )
-        box = self._image_box(surface, ray_from_plane) if surface.bounded else self._full_box()
-        if box is None:
-            return
-        top, bottom, left, right = box
-        rays = self._rays[top:bottom, left:right]
+        if surface.bounded:
+            box = self._image_box(surface, ray_from_plane)
+            if box is None:
+                return
+            boxes = [box]
+        else:
+            box, boxes = self._full_box(), self._valid_bands
         level = self._mipmap_level(surface, texel_from_ray, box)
-        scale = np.diag([0.5**level, 0.5**level, 1.0])
-        maps = cv2.perspectiveTransform(
-            rays, scale @ texel_from_ray, dst=self._maps[top:bottom, left:right]
-        )
-        target = image[top:bottom, left:right]
-        behind = None if all_in_front else _behind(rays, texel_from_ray[2])
-        if behind is not None:
-            maps[behind] = _FAR_OUTSIDE_TEXELS  # a bounded plane leaves these pixels alone
-        cv2.remap(
-            surface.texture.pyramid[level],
-            maps,
-            None,
-            cv2.INTER_LINEAR,
-            dst=target,
-            borderMode=cv2.BORDER_TRANSPARENT if surface.bounded else cv2.BORDER_REFLECT_101,
-        )
-        if behind is not None and not surface.bounded:
-            target[behind] = self.config.sky_gray
+        texel_from_ray = np.diag([0.5**level, 0.5**level, 1.0]) @ texel_from_ray
+        border = cv2.BORDER_TRANSPARENT if surface.bounded else cv2.BORDER_REFLECT_101
+        for top, bottom, left, right in boxes:
+            rays = self._rays[top:bottom, left:right]
+            maps = cv2.perspectiveTransform(
+                rays, texel_from_ray, dst=self._maps[top:bottom, left:right]
+            )
+            target = image[top:bottom, left:right]
+            behind = None if all_in_front else _behind(rays, texel_from_ray[2])
+            if behind is not None:
+                maps[behind] = _FAR_OUTSIDE_TEXELS  # a bounded plane leaves these pixels alone
+            texture = surface.texture.pyramid[level]
+            cv2.remap(texture, maps, None, cv2.INTER_LINEAR, dst=target, borderMode=border)
+            if behind is not None and not surface.bounded:
+                target[behind] = self.config.sky_gray
 
     def _full_box(self) -> tuple[int, int, int, int]:
         return 0, self.camera.height, 0, self.camera.width
@@ -402,6 +410,21 @@ def _ray_area_per_pixel(rays: NDArray[np.float32], valid: NDArray[np.bool_]) -> 
     area = np.abs(along_u[..., 0] * along_v[..., 1] - along_u[..., 1] * along_v[..., 0])
     usable = valid & np.roll(valid, -1, axis=1) & np.roll(valid, -1, axis=0)
     return np.where(usable, area, 0.0)
+
+
+def _bands_covering(valid: NDArray[np.bool_]) -> list[tuple[int, int, int, int]]:
+    """Boxes (top, bottom, left, right) of horizontal bands that cover every valid pixel,
+    each as narrow as its rows allow: the endless ground is drawn in these, not on the rim."""
+    rows, cols = valid.shape
+    if valid.all():
+        return [(0, rows, 0, cols)]
+    edges = np.linspace(0, rows, _RIM_BANDS + 1).astype(int)
+    bands = []
+    for top, bottom in itertools.pairwise(edges):
+        columns = np.flatnonzero(valid[top:bottom].any(axis=0))
+        if len(columns):
+            bands.append((int(top), int(bottom), int(columns[0]), int(columns[-1]) + 1))
+    return bands
 
 
 def _hull_points(points: FloatArray) -> FloatArray:

@@ -158,13 +158,14 @@ class World:
     def __init__(self, config: WorldConfig, base_dir: str | Path = ".") -> None:
         self.config = config
         base = Path(base_dir)
-        self.ground = _ground_texture(config.ground, base)
-        self.platform_texture = (
-            _platform_texture(config.platform, base) if config.platform is not None else None
-        )
+        # Small files first, so that a bad one fails before the ground is generated.
         self.markers = tuple(
             PlacedMarker(marker, _marker_texture(marker, base)) for marker in config.markers
         )
+        self.platform_texture = (
+            _platform_texture(config.platform, base) if config.platform is not None else None
+        )
+        self.ground = _ground_texture(config.ground, base)
         logger.debug(
             "world: ground %.1f m, %d markers, platform %s",
             self.ground.width_m,
