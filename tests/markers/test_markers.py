@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from pupil_apriltags import Detector
 
 from quadland.errors import QuadlandError
 from quadland.markers import DESIGNS, DISC_RADIUS, marker_image, parse_design
 from quadland.markers.printable import sidecar_path, write_marker
+from quadland.vision.apriltag import shared_detector
 
 
 @pytest.mark.parametrize("design", [*DESIGNS, "apriltag:17"])
@@ -38,7 +38,7 @@ def test_modified_h_bar_is_in_the_upper_half() -> None:
 def test_apriltag_image_decodes_to_its_id(tag_id: int) -> None:
     canvas = np.full((500, 500), 255, dtype=np.uint8)
     canvas[50:450, 50:450] = marker_image(f"apriltag:{tag_id}", 400)
-    detections = Detector(families="tag36h11").detect(canvas)
+    detections = shared_detector().detect(canvas)
     assert [d.tag_id for d in detections] == [tag_id]
     # black square = 8/10 of the outer size: 50 + 40 … 450 − 40 (pixel edges)
     corners = detections[0].corners

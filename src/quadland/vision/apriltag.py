@@ -14,6 +14,7 @@ the black square's side (8/10 of the marker's outer size, see
 from __future__ import annotations
 
 import time
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -42,6 +43,17 @@ def tag_object_points(black_side_m: float) -> FloatArray:
     )
 
 
+@lru_cache(maxsize=4)
+def shared_detector(quad_decimate: float = 2.0, threads: int = 1) -> Detector:
+    """One pupil-apriltags detector per setting, kept for the process' life.
+
+    Creating and freeing many detectors has been seen to corrupt the heap
+    (pupil-labs/apriltags issues #34 and #39), so they are shared instead.
+    A detector must not be used from two threads at once.
+    """
+    return Detector(families=APRILTAG_FAMILY, nthreads=threads, quad_decimate=quad_decimate)
+
+
 class AprilTagDetector:
     """Detects one tag36h11 id and gives the body's pose in {L}; same interface as
     :class:`~quadland.vision.landmark.LandmarkDetector`."""
@@ -58,9 +70,7 @@ class AprilTagDetector:
         self.tag_id = int(tag_id)
         self.black_side_m = size_m * APRILTAG_BLACK_CELLS / APRILTAG_TOTAL_CELLS
         self._object_points = tag_object_points(self.black_side_m)
-        self._detector = Detector(
-            families=APRILTAG_FAMILY, nthreads=threads, quad_decimate=quad_decimate
-        )
+        self._detector = shared_detector(quad_decimate, threads)
 
     def reset(self) -> None:
         """No track is kept; present for the common detector interface."""

@@ -122,6 +122,16 @@ class BlobContours:
     def children(self, index: int) -> list[int]:
         return [int(i) for i in np.flatnonzero(self.parent == index)]
 
+    def is_outer(self) -> NDArray[np.bool_]:
+        """True for the outline of a dark blob (even depth), False for a hole's."""
+        depth = np.zeros(len(self.parent), dtype=np.intp)
+        ancestor = self.parent.copy()
+        while np.any(ancestor >= 0):
+            climbing = ancestor >= 0
+            depth[climbing] += 1
+            ancestor[climbing] = self.parent[ancestor[climbing]]
+        return depth % 2 == 0
+
 
 def find_blobs(binary: NDArray[np.uint8]) -> BlobContours:
     """All contours of a binary image (255 = dark foreground) with their parents."""

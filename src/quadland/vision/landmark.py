@@ -41,10 +41,11 @@ from quadland.errors import QuadlandError
 from quadland.geometry import FloatArray
 from quadland.markers import (
     DISC_RADIUS,
+    H_HALF_HEIGHT,
+    H_LEG_X,
     NESTED_DISC_RADIUS,
     NESTED_LEVELS,
     NESTED_RATIO,
-    modified_h_area_centroid,
 )
 from quadland.messages import Attitude, LandmarkFix
 from quadland.vision.contours import (
@@ -66,20 +67,25 @@ from quadland.vision.descriptors import (
 )
 from quadland.vision.landmark_pose import (
     body_position,
-    box_up_direction,
     camera_position,
+    fit_box,
     fit_circle,
     fix_covariance,
+    up_angle,
     yaw_from_up_direction,
 )
 from quadland.vision.threshold import LOCKED_BLOCKS, partitioned_threshold, search_blocks
 
 logger = logging.getLogger(__name__)
 
+#: Diagonal of the modified H's bounding box, units of the marker size.
+H_BOX_DIAGONAL = 2.0 * float(np.hypot(H_LEG_X[1], H_HALF_HEIGHT))
 #: Index of the rectangle-fill feature in a descriptor, and how far the
 #: pixel-space value (lens distortion and tilt included) may be from the model's.
 _RECT_FILL_FEATURE = 7
 _PIXEL_RECT_FILL_TOLERANCE = 0.15
+#: Smallest pixel area of a nested level's disc (≈ 40 px across: keys ≥ 5 px).
+_NESTED_MIN_AREA_PX = 1250.0
 
 #: Strategy name → landmark design it works with.
 STRATEGY_DESIGNS: dict[str, str] = {
@@ -111,8 +117,12 @@ class LandmarkConfig(StrictModel):
     speed_gate_window_s: float = 0.5
     tilt_sigma_rad: float = Field(0.01, ge=0, description="IMU roll/pitch error, rad")
     level_tilt_sigma_rad: float = Field(0.2, ge=0, description="assumed tilt, strategy I")
-    search_score: int = Field(10, ge=1, le=10, description="features needed (of 10) to lock")
-    locked_score: int = Field(8, ge=1, le=10, description="features needed while locked")
+    search_score: int | None = Field(
+        None, ge=1, le=10, description="features needed (of 10) to lock; None: per strategy"
+    )
+    locked_score: int | None = Field(
+        None, ge=1, le=10, description="features needed while locked; None: per strategy"
+    )
     max_area_change: float = Field(2.0, gt=1, description="allowed blob area ratio while locked")
     working_radius_px: float = Field(
         32.0, gt=4, description="a locked ROI is downsampled so the marker is about this big"
@@ -229,6 +239,15 @@ class LandmarkDetector:
         self._rays = camera.pixel_rays().astype(np.float32)
         self._valid = np.isfinite(self._rays[..., 0])
         self._state = _TrackState()
+        # Without de-rotation (strategy I) perspective distorts the invariants.
+        search, tracked = (10, 8) if self.uses_imu else (8, 7)
+        self._search_score = self.config.search_score or search
+        # A nested level's key dots must be resolved to tell the levels apart.
+        self._min_area_px = max(
+            self.config.min_contour_area_px,
+            _NESTED_MIN_AREA_PX if self.design == "nested" else 0.0,
+        )
+        self._locked_score = self.config.locked_score or tracked
 
     # ------------------------------------------------------------ public
     def reset(self) -> None:
@@ -337,8 +356,9 @@ class LandmarkDetector:
         )
         blobs = find_blobs(binary)
         best: _Candidate | None = None
+        outer = blobs.is_outer()
         for index, contour in enumerate(blobs.contours):
-            candidate = self._classify(blobs, index, contour, window, rotation_vc, locked)
+            candidate = self._classify(blobs, index, contour, window, rotation_vc, locked, outer)
             if candidate is not None and (best is None or candidate.distance < best.distance):
                 best = candidate
         return None if best is None else (blobs, best, window)
@@ -358,15 +378,16 @@ class LandmarkDetector:
         contour: NDArray[np.int32],
         window: _Window,
         locked: bool,
+        outer: NDArray[np.bool_],
     ) -> bool:
         """Cheap pixel-space tests a marker outline passes, before any undistortion."""
         config = self.config
         if len(contour) < config.min_contour_points:
             return False
-        if blobs.parent[index] >= 0 and self.design != "nested":
-            return False  # a marker's outline is a top-level dark blob
+        if not outer[index]:
+            return False  # a marker's outline bounds a dark blob, not a hole
         area = cv2.contourArea(contour)
-        if area < config.min_contour_area_px:
+        if area * window.scale**2 < self._min_area_px:
             return False
         x, y, w, h = cv2.boundingRect(contour)
         rows, cols = window.image.shape
@@ -390,10 +411,10 @@ class LandmarkDetector:
         window: _Window,
         rotation_vc: FloatArray,
         locked: bool,
+        outer: NDArray[np.bool_],
     ) -> _Candidate | None:
-        if not self._plausible(blobs, index, contour, window, locked):
+        if not self._plausible(blobs, index, contour, window, locked, outer):
             return None
-        config = self.config
         pad_view = self._pad_view(contour, window, rotation_vc)
         if not np.all(np.isfinite(pad_view)):
             return None
@@ -403,7 +424,7 @@ class LandmarkDetector:
         descriptor = describe(pad_view, sum(hole_areas.values()))
         if descriptor is None:
             return None
-        needed = config.locked_score if locked else config.search_score
+        needed = self._locked_score if locked else self._search_score
         if self.design == "nested":
             return self._classify_nested(
                 index, pad_view, descriptor, hole_views, hole_areas, needed
@@ -488,13 +509,12 @@ class LandmarkDetector:
         size = config.size_m
         yaw: float | None
         if self.design == "modified_h":
-            area_unit, centroid_up = modified_h_area_centroid()
-            height = float(np.sqrt(area_unit * size**2 / polygon_area(outline)))
+            center, diagonal, side = fit_box(outline)
+            height = H_BOX_DIAGONAL * size / diagonal
             hint = describe(outline)
             if hint is None:
                 return LandmarkDetection(t, None, "degenerate outline")
-            center, up = box_up_direction(outline, hint.center - _box_center(outline))
-            del centroid_up  # the box center is the marker center; the centroid only hints
+            up = up_angle(side, hint.center - center)
             yaw = yaw_from_up_direction(up)
             pose_yaw = yaw
         else:
@@ -517,7 +537,8 @@ class LandmarkDetector:
                 inner_descriptor = describe(inner)
                 if inner_descriptor is None or not np.all(np.isfinite(inner)):
                     return LandmarkDetection(t, None, "degenerate inner shape")
-                _, up = box_up_direction(inner, inner_descriptor.center - _box_center(inner))
+                inner_center, _, side = fit_box(inner)
+                up = up_angle(side, inner_descriptor.center - inner_center)
                 yaw = pose_yaw = yaw_from_up_direction(up)
             else:
                 keys = np.array([describe(self._pad_view(blobs.contours[k], window, rotation_vc))
@@ -544,9 +565,3 @@ class LandmarkDetector:
         ray = rotation_vc.T @ np.array([level[0], level[1], 1.0])
         normalized = self.camera.distort_normalized((ray[:2] / ray[2]).reshape(1, 2))
         return self.camera.normalized_to_pixels(normalized)[0]
-
-
-def _box_center(points: FloatArray) -> FloatArray:
-    """Center of the minimum-area rectangle of pad-view points."""
-    center, _ = box_up_direction(points, np.array([0.0, 1.0]))
-    return center

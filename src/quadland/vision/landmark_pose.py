@@ -19,6 +19,8 @@ from quadland.vision.contours import pad_view_to_level, rotation_zyx
 
 #: Coordinates are scaled by this before cv2's float32 fitting routines.
 _FIT_SCALE = 1000.0
+#: Width of the band (fraction of the box's extent) whose points place a box side.
+_BOX_SIDE_BAND = 0.04
 
 
 def yaw_from_up_direction(angle_of_up: float) -> float:
@@ -52,20 +54,39 @@ def fit_circle(points: FloatArray) -> tuple[FloatArray, float, float]:
     return np.array([cx, cy]) / _FIT_SCALE, major / _FIT_SCALE, minor / _FIT_SCALE
 
 
-def box_up_direction(points: FloatArray, up_hint: FloatArray) -> tuple[FloatArray, float]:
-    """Center and up-angle of a boxed shape (the modified H) from its pad-view outline.
+def fit_box(points: FloatArray) -> tuple[FloatArray, float, float]:
+    """Bounding box of a boxed outline (pad view): center (2,), diagonal, side angle (rad).
 
-    The minimum-area rectangle gives the center and the angle modulo 90°;
-    ``up_hint`` (a rough pad-view vector toward the marker's +y_L, e.g. the
-    area centroid's offset from the box center) picks the right quadrant.
+    The minimum-area rectangle gives the orientation (modulo 90°); each side
+    is then placed at the median of the outline points within a thin band of
+    that side, which is unbiased by edge noise (the rectangle through the
+    extreme points would grow with it).
     """
-    scaled = (np.asarray(points, dtype=np.float64) * _FIT_SCALE).astype(np.float32)
-    (cx, cy), _, angle_deg = cv2.minAreaRect(scaled)
+    points = np.asarray(points, dtype=np.float64)
+    scaled = (points * _FIT_SCALE).astype(np.float32)
+    _, _, angle_deg = cv2.minAreaRect(scaled)
+    angle = float(np.deg2rad(angle_deg))
+    axes = np.array([[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]])
+    local = points @ axes.T
+    lows, highs = np.empty(2), np.empty(2)
+    for k in range(2):
+        low, high = local[:, k].min(), local[:, k].max()
+        band = _BOX_SIDE_BAND * (high - low)
+        lows[k] = np.median(local[local[:, k] <= low + band, k])
+        highs[k] = np.median(local[local[:, k] >= high - band, k])
+    center = axes.T @ ((lows + highs) / 2.0)
+    return center, float(np.hypot(*(highs - lows))), angle
+
+
+def up_angle(side_angle: float, up_hint: FloatArray) -> float:
+    """The angle of the marker's +y_L among ``side_angle`` + k·90°, nearest to ``up_hint``.
+
+    ``up_hint`` is a rough pad-view vector toward +y_L (e.g. the modified H's
+    area centroid minus its box center: the raised bar pulls it up).
+    """
     hint = float(np.arctan2(up_hint[1], up_hint[0]))
-    side = np.deg2rad(angle_deg)
-    candidates = side + np.arange(4) * (np.pi / 2.0)
-    best = candidates[np.argmin(np.abs(wrap_angle(candidates - hint)))]
-    return np.array([cx, cy]) / _FIT_SCALE, float(wrap_angle(best))
+    candidates = side_angle + np.arange(4) * (np.pi / 2.0)
+    return float(wrap_angle(candidates[np.argmin(np.abs(wrap_angle(candidates - hint)))]))
 
 
 def fix_covariance(

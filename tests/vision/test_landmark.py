@@ -1,0 +1,192 @@
+"""Landmark strategies against ground truth: exact renders of known poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from landmark_scene import attitude_message, render_view
+
+from quadland.camera import crazyflie_fx798t, vrep_512
+from quadland.errors import QuadlandError
+from quadland.geometry import euler_to_matrix, wrap_angle
+from quadland.markers import marker_image
+from quadland.vision.descriptors import describe, design_models, find_blobs
+from quadland.vision.landmark import LandmarkConfig, LandmarkDetector
+from quadland.vision.strategies import make_detector
+from quadland.vision.threshold import partitioned_threshold
+
+CAMERA = crazyflie_fx798t()
+
+# (height m, roll, pitch, yaw deg, x, y offset m): heights 0.2–3 m, tilts to 30°.
+POSES = [
+    (0.25, 0.0, 0.0, 0.0, 0.0, 0.0),
+    (0.4, 12.0, -8.0, 130.0, 0.03, -0.02),
+    (0.8, -20.0, 15.0, -75.0, -0.05, 0.08),
+    (1.5, 25.0, 10.0, 170.0, 0.2, 0.1),
+    (2.2, -10.0, -20.0, 45.0, -0.1, -0.3),
+    (3.0, 8.0, 5.0, -150.0, 0.15, 0.0),
+]
+
+
+def _pose_errors(strategy: str, design: str, size: float | None, pose, camera=CAMERA):
+    """Errors of one fix; ``size`` None: 0.2 m below 2 m height, 0.35 m above."""
+    height, roll, pitch, yaw_deg, x, y = pose
+    attitude = (np.deg2rad(roll), np.deg2rad(pitch), np.deg2rad(yaw_deg))
+    position = np.array([x, y, height])
+    size = size if size is not None else (0.2 if height < 2.0 else 0.35)
+    image = render_view(camera, design, size, position, attitude, np.random.default_rng(1), 2.0)
+    detector = make_detector(camera, design, size, strategy)
+    detection = detector.process(image, 0.0, attitude_message(0.0, attitude))
+    assert detection.fix is not None, f"{strategy} missed pose {pose}: {detection.reason}"
+    error = detection.fix.position - position
+    yaw_error = None
+    if detection.fix.yaw is not None:
+        yaw_error = np.rad2deg(abs(wrap_angle(detection.fix.yaw - attitude[2])))
+    return error, yaw_error, detection
+
+
+def _in_view_poses():
+    """POSES shifted so the optical axis meets the ground near the marker."""
+    poses = []
+    for height, roll, pitch, yaw, x, y in POSES:
+        rotation = euler_to_matrix(np.deg2rad(roll), np.deg2rad(pitch), np.deg2rad(yaw))
+        axis = rotation @ CAMERA.rotation_body_camera[:, 2]
+        hit = -axis[:2] / axis[2] * height
+        poses.append((height, roll, pitch, yaw, x - hit[0], y - hit[1]))
+    return poses
+
+
+@pytest.mark.parametrize("pose", _in_view_poses())
+def test_proposed_imu_pose_matches_ground_truth(pose) -> None:
+    error, yaw_error, detection = _pose_errors("proposed_imu", "proposed", None, pose)
+    height = pose[0]
+    assert np.all(np.abs(error[:2]) < 0.003 + 0.004 * height)
+    assert abs(error[2]) < 0.003 + 0.01 * height
+    assert yaw_error is not None and yaw_error < 1.5
+    # The covariance grows with height.
+    assert detection.fix.covariance.shape == (4, 4)
+
+
+@pytest.mark.parametrize("pose", _in_view_poses())
+def test_modified_h_imu_pose_matches_ground_truth(pose) -> None:
+    error, yaw_error, _ = _pose_errors("modified_h_imu", "modified_h", None, pose)
+    height = pose[0]
+    assert np.all(np.abs(error[:2]) < 0.003 + 0.005 * height)
+    assert abs(error[2]) < 0.003 + 0.015 * height
+    assert yaw_error is not None and yaw_error < 2.0
+
+
+@pytest.mark.parametrize("pose", _in_view_poses())
+def test_circle_imu_pose_matches_ground_truth(pose) -> None:
+    error, yaw_error, detection = _pose_errors("circle_imu", "circle", None, pose)
+    height = pose[0]
+    assert np.all(np.abs(error[:2]) < 0.003 + 0.004 * height)
+    assert abs(error[2]) < 0.003 + 0.01 * height
+    assert yaw_error is None and detection.fix.yaw is None
+
+
+@pytest.mark.parametrize("pose", _in_view_poses())
+def test_apriltag_pose_matches_ground_truth(pose) -> None:
+    error, yaw_error, detection = _pose_errors("apriltag", "apriltag", None, pose)
+    height = pose[0]
+    # Four corners leave the tilt weakly determined on a small tag: x, y error grows with h.
+    assert np.all(np.abs(error[:2]) < 0.01 + 0.06 * height)
+    assert abs(error[2]) < 0.005 + 0.01 * height
+    assert yaw_error is not None and yaw_error < 1.5
+    assert detection.corners_px is not None and detection.corners_px.shape == (4, 2)
+
+
+def test_strategy_i_is_exact_when_level_and_biased_when_tilted() -> None:
+    level = (0.8, 0.0, 0.0, 60.0, 0.05, -0.04)
+    error, yaw_error, _ = _pose_errors("modified_h", "modified_h", 0.2, level)
+    assert np.all(np.abs(error) < 0.01) and yaw_error < 2.0
+    tilted = _in_view_poses()[2]  # roll −20°, pitch 15° at 0.8 m
+    error_tilted, _, _ = _pose_errors("modified_h", "modified_h", 0.2, tilted)
+    error_imu, _, _ = _pose_errors("modified_h_imu", "modified_h", 0.2, tilted)
+    # Ignoring the tilt misplaces the body by about h·tan(tilt); the IMU removes it.
+    assert np.linalg.norm(error_tilted[:2]) > 0.1
+    assert np.linalg.norm(error_imu[:2]) < 0.01
+
+
+@pytest.mark.parametrize("height", [0.05, 0.3, 1.0, 3.0])
+def test_nested_marker_is_found_from_3_m_to_5_cm(height: float) -> None:
+    pose = (height, 5.0, -5.0, 35.0, 0.0, 0.0)
+    error, yaw_error, _ = _pose_errors("nested_imu", "nested", 0.5, pose, camera=vrep_512())
+    assert np.all(np.abs(error[:2]) < 0.003 + 0.01 * height)
+    assert abs(error[2]) < 0.002 + 0.02 * height
+    assert yaw_error is not None and yaw_error < 5.0
+
+
+@pytest.mark.parametrize("design", ["modified_h", "circle", "proposed"])
+@pytest.mark.parametrize("scale", [40, 90, 250])
+def test_descriptor_of_rotated_scaled_marker_matches_its_model(design: str, scale: int) -> None:
+    import cv2
+
+    primary, _ = design_models(design)
+    image = np.full((400, 400), 230, dtype=np.uint8)
+    start = 200 - scale // 2
+    image[start : start + scale, start : start + scale] = marker_image(design, scale)
+    rotation = cv2.getRotationMatrix2D((200.0, 200.0), 37.0, 1.0)
+    image = cv2.warpAffine(image, rotation, (400, 400), flags=cv2.INTER_LINEAR, borderValue=230)
+    blobs = find_blobs(partitioned_threshold(image, 2))
+    areas = [cv2.contourArea(c) for c in blobs.contours]
+    index = int(np.argmax(areas))
+    holes = sum(cv2.contourArea(blobs.contours[c]) for c in blobs.children(index))
+    descriptor = describe(blobs.contours[index].reshape(-1, 2).astype(float), holes)
+    assert descriptor is not None
+    assert primary.score(descriptor) >= 9
+    others = [d for d in ("modified_h", "circle", "proposed") if d != design]
+    for other in others:
+        assert design_models(other)[0].score(descriptor) < 10
+
+
+def test_tracker_locks_then_loses_then_reacquires() -> None:
+    rng = np.random.default_rng(3)
+    attitude = (0.05, -0.03, 0.4)
+    detector = LandmarkDetector(CAMERA, LandmarkConfig(strategy="proposed_imu", size_m=0.2))
+    seen = render_view(CAMERA, "proposed", 0.2, np.array([0.0, 0.0, 0.7]), attitude, rng, 2.0)
+    empty = render_view(CAMERA, "circle", 0.0001, np.array([3.0, 3.0, 0.7]), attitude, rng, 2.0)
+    first = detector.process(seen, 0.0, attitude_message(0.0, attitude))
+    assert first.detected and detector.locked
+    second = detector.process(seen, 0.05, attitude_message(0.05, attitude))
+    assert second.detected and detector.locked
+    lost = detector.process(empty, 0.1, attitude_message(0.1, attitude))
+    assert not lost.detected and not detector.locked and lost.reason
+    again = detector.process(seen, 0.15, attitude_message(0.15, attitude))
+    assert again.detected and detector.locked
+    assert np.allclose(again.fix.position, first.fix.position, atol=0.005)
+
+
+def test_speed_gate_rejects_a_jump() -> None:
+    attitude = (0.0, 0.0, 0.0)
+    detector = LandmarkDetector(CAMERA, LandmarkConfig(strategy="circle_imu", size_m=0.2))
+    here = render_view(CAMERA, "circle", 0.2, np.array([0.0, 0.0, 0.6]), attitude)
+    there = render_view(CAMERA, "circle", 0.2, np.array([0.15, 0.0, 0.6]), attitude)
+    assert detector.process(here, 0.0, attitude_message(0.0, attitude)).detected
+    jump = detector.process(there, 0.02, attitude_message(0.02, attitude))  # 7.5 m/s
+    assert not jump.detected and "speed" in jump.reason
+
+
+def test_covariance_grows_with_height() -> None:
+    variances = []
+    for height in (0.4, 1.6):
+        _, _, detection = _pose_errors(
+            "proposed_imu", "proposed", 0.2, (height, 0.0, 0.0, 0.0, 0.0, 0.0)
+        )
+        variances.append(np.diag(detection.fix.covariance))
+    assert np.all(variances[1][:3] > variances[0][:3])
+
+
+def test_wrong_frame_size_and_missing_attitude() -> None:
+    detector = LandmarkDetector(CAMERA, LandmarkConfig(strategy="proposed_imu"))
+    with pytest.raises(QuadlandError, match="camera"):
+        detector.process(np.zeros((100, 100), dtype=np.uint8), 0.0, None)
+    frame = np.zeros((CAMERA.height, CAMERA.width), dtype=np.uint8)
+    assert "IMU" in detector.process(frame, 0.0, None).reason
+
+
+def test_unknown_strategy_or_mismatched_design() -> None:
+    with pytest.raises(QuadlandError, match="strategy"):
+        make_detector(CAMERA, "proposed", 0.2, "sift")
+    with pytest.raises(QuadlandError, match="design"):
+        make_detector(CAMERA, "circle", 0.2, "proposed_imu")
