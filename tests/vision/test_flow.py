@@ -98,11 +98,13 @@ def test_tracker_follows_a_known_homography() -> None:
     homography = np.array([[1.01, 0.012, 3.2], [-0.008, 0.995, -2.1], [1.5e-5, -1e-5, 1.0]])
     warped = cv2.warpPerspective(image, homography, (512, 512), flags=cv2.INTER_LINEAR)
     tracker = FeatureTracker(camera)
-    previous, current = tracker.track(image)
-    assert len(previous) == 0 and len(current) == 0
+    first = tracker.track(image)
+    assert len(first.previous) == 0 and len(first.current) == 0
     assert 75 <= tracker.n_tracked <= 80
-    previous, current = tracker.track(warped)
+    tracks = tracker.track(warped)
+    previous, current = tracks.previous, tracks.current
     assert len(current) >= 60
+    assert len(np.unique(tracks.ids)) == len(tracks.ids)
     to_pixels = camera.normalized_to_pixels
     expected = cv2.perspectiveTransform(to_pixels(previous).reshape(-1, 1, 2), homography)
     error = np.linalg.norm(to_pixels(current) - expected.reshape(-1, 2), axis=1)
@@ -120,7 +122,7 @@ def test_detected_features_are_spread_over_the_image() -> None:
     config = FlowConfig(grid_columns=4, grid_rows=4)
     tracker = FeatureTracker(camera, config)
     tracker.track(image)
-    _, rays = tracker.track(image)
+    rays = tracker.track(image).current
     pixels = camera.normalized_to_pixels(rays)
     cells = (pixels[:, 1] // 128).astype(int) * 4 + (pixels[:, 0] // 128).astype(int)
     counts = np.bincount(cells, minlength=16)
@@ -138,7 +140,8 @@ def test_tracker_never_uses_points_beyond_the_lens_fold() -> None:
     image = render_ground(camera, rotation_wc, position_wc)
     tracker = FeatureTracker(camera)
     tracker.track(image)
-    previous, current = tracker.track(image)
+    tracks = tracker.track(image)
+    previous, current = tracks.previous, tracks.current
     assert len(current) >= 60
     assert np.all(np.isfinite(current))
     radius = np.hypot(current[:, 0], current[:, 1])

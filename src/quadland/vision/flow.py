@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -65,7 +66,7 @@ class FlowConfig(StrictModel):
     grid_rows: int = Field(3, ge=1, description="Cells down, for spreading features.")
     rim_margin_px: int = Field(8, ge=0, description="Keep away from the image/lens edge, px.")
     ransac_threshold_px: float = Field(
-        1.0, gt=0, description="Largest flow residual of an inlier, px per frame."
+        0.3, gt=0, description="Largest flow residual of an inlier, px per frame."
     )
     ransac_iterations: int = Field(64, ge=1, description="RANSAC 4-point hypotheses.")
     min_inliers: int = Field(10, ge=4, description="Fewest inliers for an estimate.")
@@ -132,6 +133,19 @@ def image_problem(
     return None
 
 
+@dataclass(frozen=True)
+class Tracks:
+    """Features tracked from one frame to the next.
+
+    previous, current: (N, 2) undistorted normalised coordinates in the two
+    frames; ids: (N,) the features' identities, unique over a tracker's life.
+    """
+
+    previous: FloatArray
+    current: FloatArray
+    ids: NDArray[np.int64]
+
+
 class FeatureTracker:
     """Shi–Tomasi features tracked by pyramidal Lucas–Kanade, undistorted to normalised rays.
 
@@ -154,6 +168,8 @@ class FeatureTracker:
         self._previous_image: NDArray[np.uint8] | None = None
         self._pixels = np.empty((0, 2), dtype=np.float32)
         self._rays = np.empty((0, 2))
+        self._ids = np.empty(0, dtype=np.int64)
+        self._next_id = 0
         self._frames_since_detection = 0
 
     @property
@@ -171,26 +187,23 @@ class FeatureTracker:
         self._previous_image = None
         self._pixels = np.empty((0, 2), dtype=np.float32)
         self._rays = np.empty((0, 2))
+        self._ids = np.empty(0, dtype=np.int64)
 
     def track(
         self, image: NDArray[np.uint8], half_image: NDArray[np.uint8] | None = None
-    ) -> tuple[FloatArray, FloatArray]:
-        """Track the held features into ``image``; returns (previous rays, current rays).
+    ) -> Tracks:
+        """Track the held features into ``image``, then top them up for the next frame.
 
-        Both (N, 2), undistorted normalised coordinates of the features that
-        survived (empty on the first frame). Then tops the features up for
-        the next frame. ``half_image`` is ``cv2.pyrDown(image)`` if the caller
-        has it already.
+        Returns the features that survived (none on the first frame).
+        ``half_image`` is ``cv2.pyrDown(image)`` if the caller has it already.
         """
-        previous_rays = np.empty((0, 2))
-        current_rays = np.empty((0, 2))
+        tracks = Tracks(np.empty((0, 2)), np.empty((0, 2)), np.empty(0, dtype=np.int64))
         if self._previous_image is not None and len(self._pixels) > 0:
             kept_pixels, kept_index, rays = self._lucas_kanade(image)
-            previous_rays, current_rays = self._rays[kept_index], rays
-            self._pixels, self._rays = kept_pixels, rays
+            tracks = Tracks(self._rays[kept_index], rays, self._ids[kept_index])
+            self._pixels, self._rays, self._ids = kept_pixels, rays, tracks.ids
         else:
-            self._pixels = np.empty((0, 2), dtype=np.float32)
-            self._rays = np.empty((0, 2))
+            self.reset()
         self._frames_since_detection += 1
         if (
             len(self._pixels) < self.config.min_features
@@ -199,7 +212,7 @@ class FeatureTracker:
             self._detect(image, cv2.pyrDown(image) if half_image is None else half_image)
             self._frames_since_detection = 0
         self._previous_image = image
-        return previous_rays, current_rays
+        return tracks
 
     def _lucas_kanade(
         self, image: NDArray[np.uint8]
@@ -280,9 +293,12 @@ class FeatureTracker:
         finite = np.all(np.isfinite(rays), axis=1)
         refined, rays = refined[finite], rays[finite]
         keep = self._make_room(cells, counts, share, len(refined))
-        room = self.config.max_features - int(np.count_nonzero(keep))
-        self._pixels = np.vstack([self._pixels[keep], refined[:room]]).astype(np.float32)
-        self._rays = np.vstack([self._rays[keep], rays[:room]])
+        added = min(len(refined), self.config.max_features - int(np.count_nonzero(keep)))
+        new_ids = np.arange(self._next_id, self._next_id + added, dtype=np.int64)
+        self._next_id += added
+        self._pixels = np.vstack([self._pixels[keep], refined[:added]]).astype(np.float32)
+        self._rays = np.vstack([self._rays[keep], rays[:added]])
+        self._ids = np.concatenate([self._ids[keep], new_ids])
 
     def _make_room(
         self, cells: NDArray[np.intp], counts: NDArray[np.intp], share: int, arriving: int
@@ -353,12 +369,15 @@ class FlowEstimator:
         self._rng = np.random.default_rng(self.config.seed)
         self._previous_t: float | None = None
         self._filtered: tuple[FloatArray, FloatArray | None] | None = None
+        #: Features found on the plane in the previous frame (a RANSAC hypothesis).
+        self._plane_ids = np.empty(0, dtype=np.int64)
 
     def reset(self) -> None:
         """Restart: the next frame only starts the tracking."""
         self.tracker.reset()
         self._previous_t = None
         self._filtered = None
+        self._plane_ids = np.empty(0, dtype=np.int64)
 
     def process(
         self,
@@ -390,19 +409,20 @@ class FlowEstimator:
                 else f"frame interval {t - previous_t:.3f} s outside (0, "
                 f"{self.config.max_frame_interval_s}] s: tracking restarted"
             )
-            self.tracker.reset()
-            self._filtered = None
+            self.reset()
+            self._previous_t = float(t)
             self.tracker.track(gray, half)
             return NoEstimate(reason)
         interval = float(t) - previous_t
-        previous_rays, current_rays = self.tracker.track(gray, half)
+        tracks = self.tracker.track(gray, half)
         gyro = np.asarray(gyro_body, dtype=float).reshape(3)
         if not np.all(np.isfinite(gyro)):
-            return NoEstimate("gyro rate not finite", len(current_rays))
-        points = 0.5 * (previous_rays + current_rays)
+            self._plane_ids = np.empty(0, dtype=np.int64)
+            return NoEstimate("gyro rate not finite", len(tracks.ids))
+        points = 0.5 * (tracks.previous + tracks.current)
         solution = ransac_continuous_homography(
             points,
-            (current_rays - previous_rays) / interval,
+            (tracks.current - tracks.previous) / interval,
             self.camera.rotation_body_camera.T @ gyro,
             threshold=self.config.ransac_threshold_px / interval,
             rng=self._rng,
@@ -411,11 +431,14 @@ class FlowEstimator:
             min_inlier_fraction=self.config.min_inlier_fraction,
             residual_weights=lens_jacobian(self.camera, points),
             flow_sigma_floor=self.config.flow_noise_floor_px / interval,
+            prior_inliers=np.isin(tracks.ids, self._plane_ids),
         )
         if isinstance(solution, NoEstimate):
+            self._plane_ids = np.empty(0, dtype=np.int64)
             return solution
+        self._plane_ids = tracks.ids[solution.inliers]
         return self._body_velocity(
-            previous_t + 0.5 * interval, interval, solution, gyro, camera_height, len(current_rays)
+            previous_t + 0.5 * interval, interval, solution, gyro, camera_height, len(tracks.ids)
         )
 
     def _gray(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:

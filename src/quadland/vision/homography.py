@@ -46,6 +46,8 @@ MIN_POINTS = 4
 #: Smallest ratio of the design matrix' singular values (smallest / largest)
 #: accepted; below it the points are collinear or otherwise degenerate.
 _CONDITION_TOLERANCE = 1e-6
+#: Most least-squares refits of a RANSAC consensus set (each re-selects the inliers).
+_REFINEMENTS = 4
 #: Least doubled area (normalised units²) of each triangle of a RANSAC sample's points.
 _MIN_SAMPLE_AREA = 1e-4
 #: Entries of H (row-major) that are solved for; h₃₃ is fixed to 0 (the gauge λ).
@@ -300,16 +302,21 @@ def ransac_continuous_homography(
     min_inlier_fraction: float = 0.0,
     residual_weights: ArrayLike | None = None,
     flow_sigma_floor: float = 0.0,
+    prior_inliers: ArrayLike | None = None,
 ) -> HomographyEstimate | NoEstimate:
     """The continuous homography of the dominant plane among the points (RANSAC).
 
     Hypotheses come from ``iterations`` random 4-point samples (drawn from
     ``rng``); each is scored by the truncated squared weighted flow residual
     (MSAC) with ``threshold`` in weighted units per second; the best one's
-    inliers are refitted by least squares, the inliers re-selected under
-    the refit, and refitted again. Fewer than
+    inliers are refitted by least squares and re-selected under the refit
+    until they no longer change (at most ``_REFINEMENTS`` times). Fewer than
     ``max(min_inliers, min_inlier_fraction · N)`` inliers gives
-    :class:`NoEstimate`. Other arguments as :func:`solve_continuous_homography`.
+    :class:`NoEstimate`. ``prior_inliers``, an (N,) mask of points believed
+    to lie on the plane (e.g. the previous frame's inliers), adds their
+    least-squares fit to the hypotheses: it competes on the same cost, so it
+    is kept only when it explains the points best. Other arguments as
+    :func:`solve_continuous_homography`.
     """
     problem = _problem(points, flow, angular_velocity_camera, residual_weights)
     if isinstance(problem, NoEstimate):
@@ -318,17 +325,27 @@ def ransac_continuous_homography(
     required = max(min_inliers, int(np.ceil(min_inlier_fraction * count)), MIN_POINTS)
     samples = np.argsort(rng.random((iterations, count)), axis=1)[:, :MIN_POINTS]
     homographies, well_posed = _minimal_sample_homographies(problem.points, problem.flow, samples)
+    if prior_inliers is not None:
+        prior = np.asarray(prior_inliers, dtype=bool).reshape(count)
+        guess = _fit(problem, prior, flow_sigma_floor) if prior.sum() >= required else None
+        if isinstance(guess, HomographyEstimate):
+            homographies = np.concatenate([homographies, guess.homography[None]])
+            well_posed = np.append(well_posed, True)
     squared = np.sum(problem.whitened_residuals(homographies) ** 2, axis=-1)
     cost = np.minimum(squared, threshold**2).sum(axis=1)
     cost[~well_posed] = np.inf
     if not np.any(np.isfinite(cost)):
         return NoEstimate("degenerate points (collinear or coincident)", count)
     inliers = squared[int(np.argmin(cost))] < threshold**2
-    first = _fit_inliers(problem, inliers, required, flow_sigma_floor)
-    if isinstance(first, NoEstimate):
-        return first
-    residuals = problem.whitened_residuals(first.homography[None])[0]
-    inliers = np.sum(residuals**2, axis=-1) < threshold**2
+    for _ in range(_REFINEMENTS):
+        estimate = _fit_inliers(problem, inliers, required, flow_sigma_floor)
+        if isinstance(estimate, NoEstimate):
+            return estimate
+        residuals = problem.whitened_residuals(estimate.homography[None])[0]
+        refined = np.sum(residuals**2, axis=-1) < threshold**2
+        if np.array_equal(refined, inliers):
+            return estimate
+        inliers = refined
     return _fit_inliers(problem, inliers, required, flow_sigma_floor)
 
 
