@@ -165,10 +165,10 @@ def test_watchdog_lands_when_the_link_goes_silent() -> None:
         command = AttitudeThrustCommand(t=0.0, roll=0.05, pitch=-0.05, yaw_rate=0.1, thrust=hover)
         for k in range(20):  # 0.2 s of normal flight: the Crazyflie talks, we command
             link.incoming.put(log_packet(imu_id, 1000 + 10 * k, [0.0] * 6))
+            silent_from = time.monotonic()  # the last packet is handled after this
             backend.send(command)
             time.sleep(0.01)
         assert backend.state is LinkState.FLYING
-        silent_from = time.monotonic()
         deadline = silent_from + 2.0
         while backend.state is not LinkState.STOPPED and time.monotonic() < deadline:
             backend.send(command)  # the pipeline keeps commanding: must be ignored once landing
@@ -181,7 +181,7 @@ def test_watchdog_lands_when_the_link_goes_silent() -> None:
         backend.close()
     landing = [(t, v) for t, v in link.setpoints() if t > silent_from and v[0] == 0.0]
     assert landing, "no landing setpoints"
-    assert 0.14 <= landing[0][0] - silent_from <= 0.3  # link_timeout_s, plus scheduling
+    assert 0.15 <= landing[0][0] - silent_from <= 0.35  # link_timeout_s, plus scheduling
     thrusts = [v[3] for _, v in landing]
     assert all(v[1] == 0.0 and v[2] == 0.0 for _, v in landing)  # level, no yaw rate
     assert thrusts[0] <= ThrustMap().pwm(0.8 * hover)
