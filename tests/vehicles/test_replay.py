@@ -226,6 +226,15 @@ def test_rosbag_written_by_rosbags_reads_back(tmp_path: Path, encoding: str) -> 
     assert [m.t for m in messages] == sorted(m.t for m in messages)
 
 
+def test_open_tells_recordings_from_bags(tmp_path: Path) -> None:
+    write_recording(tmp_path / "rec", np.random.default_rng(6))
+    write_bag(tmp_path / "bag")
+    assert ReplayBackend.open(tmp_path / "rec").camera.name == "small"
+    assert ReplayBackend.open(tmp_path / "bag").camera.fy == 51.0
+    with pytest.raises(InputDataError, match="neither a quadland recording"):
+        ReplayBackend.open(tmp_path)
+
+
 def test_rosbag_without_expected_topics_is_one_clear_error(tmp_path: Path) -> None:
     write_bag(tmp_path / "empty", topics=())
     with pytest.raises(

@@ -83,6 +83,19 @@ class ReplayBackend(VehicleBackend):
         """Replay a ROS 2 bag; the camera comes from ``camera`` or the bag's CameraInfo."""
         return cls(*rosbag_messages(path, camera, image_topic, imu_topic))
 
+    @classmethod
+    def open(cls, path: str | Path, camera: CameraModel | None = None) -> ReplayBackend:
+        """A recording folder (it has meta.yaml) or a ROS 2 bag (folder, .db3 or .mcap)."""
+        path = Path(path)
+        if (path / "meta.yaml").is_file():
+            return cls.from_recording(path)
+        if (path / "metadata.yaml").is_file() or path.suffix in (".db3", ".mcap"):
+            return cls.from_rosbag(path, camera)
+        raise InputDataError(
+            f"{path}: neither a quadland recording (meta.yaml) nor a ROS 2 bag "
+            "(metadata.yaml, .db3, .mcap); give one of those"
+        )
+
     # ----------------------------------------------------------- interface
     @property
     def camera(self) -> CameraModel | None:
@@ -133,10 +146,12 @@ def recording_messages(folder: str | Path) -> tuple[list[LoggedMessage], CameraM
         gyro = np.array([imu["gx"][i], imu["gy"][i], imu["gz"][i]])
         accel = np.array([imu["ax"][i], imu["ay"][i], imu["az"][i]])
         messages.append(_logged(ImuSample(t=float(t), gyro=gyro, accel=accel), len(messages)))
-        if i < len(attitude.get("t", ())):
-            roll, pitch, yaw = (float(attitude[k][i]) for k in ("roll", "pitch", "yaw"))
-            reported = Attitude(t=float(attitude["t"][i]), roll=roll, pitch=pitch, yaw=yaw)
-            messages.append(_logged(reported, len(messages)))
+    # Attitudes come after the IMU samples of the same time, as the live run reported them.
+    for i, t in enumerate(attitude.get("t", ())):
+        roll, pitch, yaw = (float(attitude[k][i]) for k in ("roll", "pitch", "yaw"))
+        messages.append(
+            _logged(Attitude(t=float(t), roll=roll, pitch=pitch, yaw=yaw), len(messages))
+        )
     ranges = streams.get("range", {})
     for t, distance in zip(ranges.get("t", ()), ranges.get("distance", ()), strict=True):
         messages.append(_logged(RangeSample(t=float(t), distance=float(distance)), len(messages)))
