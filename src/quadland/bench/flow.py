@@ -13,8 +13,11 @@ the scale is the camera's true height, as in the thesis.
 
 Metrics (DESIGN.md §6): ``rms_vx_mps``, ``rms_vy_mps``, ``rms_vz_mps`` (body
 axes FLU: forward, lateral, vertical; the raw estimate, no low-pass),
-``ms_avg`` and ``ms_max`` (one core: OpenCV limited to one thread; all
-frames after the first, including re-detection), ``estimate_rate`` (frames
+``ms_avg`` and ``ms_max`` (the processing thread's CPU time per frame,
+OpenCV limited to one thread, over all frames after the first, including
+re-detection; CPU time, so that other processes on a shared machine do not
+count: ``wall_ms_avg``/``wall_ms_max`` give the wall-clock figures of the
+same run), ``estimate_rate`` (frames
 with an estimate), and ``clutter.rms_ratio``: the RMS speed error with a
 30 cm high box in view over the clean-scene RMS speed error.
 """
@@ -116,10 +119,12 @@ def clutter_box() -> PlatformConfig:
 
 @dataclass(frozen=True)
 class FlowRun:
-    """Velocity errors (N, 3) in {B}, m/s; processing times, ms; frames; mean box coverage."""
+    """Velocity errors (N, 3) in {B}, m/s; processing CPU and wall times, ms; frames;
+    mean box coverage."""
 
     errors: FloatArray
     processing_ms: FloatArray
+    wall_ms: FloatArray
     frames: int
     estimates: int
     platform_fraction: float
@@ -181,7 +186,7 @@ def fly(
     rays = np.column_stack([rays, np.ones(len(rays))])[np.all(np.isfinite(rays), axis=1)]
     interval = 1.0 / FRAME_RATE_HZ
     frames = int(trajectory.duration * FRAME_RATE_HZ) + 1
-    errors, times, fractions = [], [], []
+    errors, times, wall_times, fractions = [], [], [], []
     previous_rotation: FloatArray | None = None
     for index in range(frames):
         t = index * interval
@@ -195,11 +200,11 @@ def fly(
         gyro = gyro + rng.normal(0.0, gyro_sigma, 3)
         middle = t - 0.5 * interval
         _, camera_position = _camera_pose(trajectory, camera, middle)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         output = estimator.process(t, image, gyro, float(camera_position[2]))
-        elapsed_ms = 1e3 * (time.perf_counter() - start)
         if index > 0:
-            times.append(elapsed_ms)
+            times.append(1e3 * (time.thread_time() - start_cpu))
+            wall_times.append(1e3 * (time.perf_counter() - start))
             fractions.append(
                 _platform_fraction(world, rays, *_camera_pose(trajectory, camera, t), t)
             )
@@ -212,6 +217,7 @@ def fly(
     return FlowRun(
         errors=np.array(errors).reshape(-1, 3),
         processing_ms=np.array(times),
+        wall_ms=np.array(wall_times),
         frames=frames - 1,
         estimates=len(errors),
         platform_fraction=float(np.mean(fractions)) if fractions else 0.0,
@@ -249,6 +255,8 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
         "ms_avg": float(np.mean(clean.processing_ms)),
         "ms_max": float(np.max(clean.processing_ms)),
         "ms_median": float(np.median(clean.processing_ms)),
+        "wall_ms_avg": float(np.mean(clean.wall_ms)),
+        "wall_ms_max": float(np.max(clean.wall_ms)),
         "estimate_rate": clean.estimates / clean.frames,
         "clutter.rms_ratio": clutter.rms_speed_error() / clean.rms_speed_error(),
         "clutter.estimate_rate": clutter.estimates / clutter.frames,
@@ -277,6 +285,9 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
                 f"average; clutter rms speed error {clutter.rms_speed_error():.4f} m/s vs "
                 f"{clean.rms_speed_error():.4f} m/s clean"
             ),
-            "timing": "one OpenCV thread; ms_max includes re-detection frames",
+            "timing": (
+                "CPU time of the processing thread, one OpenCV thread, all frames "
+                "(re-detection included); wall_ms_* are wall-clock on this machine"
+            ),
         },
     )

@@ -121,14 +121,6 @@ def _homography_from_entries(entries: FloatArray) -> FloatArray:
     return full.reshape(*entries.shape[:-1], 3, 3)
 
 
-def _flow_residuals(homographies: FloatArray, points: FloatArray, flow: FloatArray) -> FloatArray:
-    """Flow residuals u − (I − p e₃ᵀ) H p of every point under every H: (K, N, 2)."""
-    rays = np.column_stack([points, np.ones(len(points))])
-    mapped = np.matmul(homographies, rays.T).transpose(0, 2, 1)
-    predicted = mapped[..., :2] - points[None, :, :] * mapped[..., 2:3]
-    return flow[None, :, :] - predicted
-
-
 def decompose(
     homography_gauge: ArrayLike, points: ArrayLike
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -165,16 +157,32 @@ def _velocity_jacobian(normal: FloatArray, middle_eigenvector: FloatArray) -> Fl
 
 @dataclass(frozen=True)
 class _Problem:
-    """Validated input: points (N, 2), derotated flow (N, 2), residual weights (N, 2, 2)."""
+    """Validated input: points (N, 2), derotated flow (N, 2) and its weighted linear system.
+
+    design (2N, 8) and target (2N,) are the rows of u = (I − p e₃ᵀ) H̄ p in
+    h₁₁ … h₃₂, each point's pair multiplied by its residual weight.
+    """
 
     points: FloatArray
     flow: FloatArray
-    weights: FloatArray
+    design: FloatArray
+    target: FloatArray
 
-    def whitened_residuals(self, homographies: FloatArray) -> FloatArray:
-        """Weighted flow residuals of every point under every H (K, 3, 3): (K, N, 2)."""
-        residuals = _flow_residuals(homographies, self.points, self.flow)
-        return np.einsum("nij,knj->kni", self.weights, residuals)
+    @classmethod
+    def of(cls, points: FloatArray, flow: FloatArray, weights: FloatArray) -> _Problem:
+        rows = design_matrix(points).reshape(len(points), 2, _SOLVED_ENTRIES)
+        design = np.matmul(weights, rows).reshape(-1, _SOLVED_ENTRIES)
+        target = np.matmul(weights, flow[:, :, None]).reshape(-1)
+        return cls(points, flow, design, target)
+
+    def squared_residuals(self, entries: FloatArray) -> FloatArray:
+        """Squared weighted flow residual of every point under every hypothesis (K, 8): (K, N)."""
+        residuals = self.target[:, None] - self.design @ entries.T
+        return np.sum(residuals.reshape(len(self.points), 2, -1) ** 2, axis=1).T
+
+    def rows(self, inliers: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Row mask of the system for a point mask."""
+        return np.repeat(inliers, 2)
 
 
 def _problem(
@@ -201,7 +209,7 @@ def _problem(
         return NoEstimate("non-finite points, flow, weights or angular velocity", count)
     if count < MIN_POINTS:
         return NoEstimate(f"too few points ({count} < {MIN_POINTS})", count)
-    return _Problem(xy, derotated_flow(xy, uv, omega), weights)
+    return _Problem.of(xy, derotated_flow(xy, uv, omega), weights)
 
 
 def solve_continuous_homography(
@@ -230,27 +238,40 @@ def solve_continuous_homography(
     return _fit(problem, np.ones(len(problem.points), dtype=bool), flow_sigma_floor)
 
 
+def _solve(
+    problem: _Problem, inliers: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None:
+    """Least-squares entries h₁₁ … h₃₂ on the inliers, with the SVD (s, Vᵀ) and residuals.
+
+    None when the inliers' system is degenerate (collinear or coincident points).
+    """
+    rows = problem.rows(inliers)
+    design, target = problem.design[rows], problem.target[rows]
+    left, singular, rows_v = np.linalg.svd(design, full_matrices=False)
+    if singular[-1] <= _CONDITION_TOLERANCE * singular[0]:
+        return None
+    entries = rows_v.T @ ((left.T @ target) / singular)
+    return entries, singular, rows_v, target - design @ entries
+
+
 def _fit(
     problem: _Problem, inliers: NDArray[np.bool_], flow_sigma_floor: float
 ) -> HomographyEstimate | NoEstimate:
-    """Weighted least squares on the inlier points."""
+    """Weighted least squares on the inlier points, decomposed, with its covariance."""
     total, count = len(problem.points), int(np.count_nonzero(inliers))
     if count < MIN_POINTS:
         return NoEstimate(f"too few points ({count} < {MIN_POINTS})", total, count)
-    used_points, weights = problem.points[inliers], problem.weights[inliers]
-    design = np.matmul(weights, design_matrix(used_points).reshape(count, 2, _SOLVED_ENTRIES))
-    design = design.reshape(-1, _SOLVED_ENTRIES)
-    target = np.einsum("nij,nj->ni", weights, problem.flow[inliers]).reshape(-1)
-    left, singular, rows_v = np.linalg.svd(design, full_matrices=False)
-    if singular[-1] <= _CONDITION_TOLERANCE * singular[0]:
+    solved = _solve(problem, inliers)
+    if solved is None:
         return NoEstimate("degenerate points (collinear or coincident)", total, count)
-    entries = rows_v.T @ ((left.T @ target) / singular)
-    residuals = target - design @ entries
-    degrees_of_freedom = design.shape[0] - _SOLVED_ENTRIES
+    entries, singular, rows_v, residuals = solved
+    degrees_of_freedom = residuals.size - _SOLVED_ENTRIES
     variance = float(residuals @ residuals) / degrees_of_freedom if degrees_of_freedom > 0 else 0.0
     variance = max(variance, flow_sigma_floor**2)
     entries_covariance = (rows_v.T / singular**2) @ rows_v * variance
-    derotated, velocity, normal, middle = decompose(_homography_from_entries(entries), used_points)
+    derotated, velocity, normal, middle = decompose(
+        _homography_from_entries(entries), problem.points[inliers]
+    )
     jacobian = _velocity_jacobian(normal, middle)
     covariance = jacobian @ entries_covariance @ jacobian.T
     if not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(covariance))):
@@ -265,10 +286,10 @@ def _fit(
     )
 
 
-def _minimal_sample_homographies(
+def _minimal_sample_entries(
     points: FloatArray, flow: FloatArray, samples: NDArray[np.intp]
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
-    """H_L of every 4-point sample (K, 3, 3) and a mask of the well-posed ones.
+    """Entries h₁₁ … h₃₂ of every 4-point sample (K, 8) and a mask of the well-posed ones.
 
     A sample with three nearly collinear points (twice their triangle's area
     below ``_MIN_SAMPLE_AREA``) is not solved. Four points determine H_L
@@ -286,8 +307,8 @@ def _minimal_sample_homographies(
     try:
         entries = np.linalg.solve(design, flow[samples].reshape(len(samples), 8, 1))[..., 0]
     except np.linalg.LinAlgError:  # an exactly singular sample the area test let through
-        return np.zeros((len(samples), 3, 3)), np.zeros(len(samples), dtype=bool)
-    return _homography_from_entries(entries), well_posed & np.all(np.isfinite(entries), axis=1)
+        return np.zeros((len(samples), _SOLVED_ENTRIES)), np.zeros(len(samples), dtype=bool)
+    return entries, well_posed & np.all(np.isfinite(entries), axis=1)
 
 
 def ransac_continuous_homography(
@@ -324,36 +345,30 @@ def ransac_continuous_homography(
     count = len(problem.points)
     required = max(min_inliers, int(np.ceil(min_inlier_fraction * count)), MIN_POINTS)
     samples = np.argsort(rng.random((iterations, count)), axis=1)[:, :MIN_POINTS]
-    homographies, well_posed = _minimal_sample_homographies(problem.points, problem.flow, samples)
+    entries, well_posed = _minimal_sample_entries(problem.points, problem.flow, samples)
     if prior_inliers is not None:
         prior = np.asarray(prior_inliers, dtype=bool).reshape(count)
-        guess = _fit(problem, prior, flow_sigma_floor) if prior.sum() >= required else None
-        if isinstance(guess, HomographyEstimate):
-            homographies = np.concatenate([homographies, guess.homography[None]])
+        guess = _solve(problem, prior) if prior.sum() >= required else None
+        if guess is not None:
+            entries = np.vstack([entries, guess[0]])
             well_posed = np.append(well_posed, True)
-    squared = np.sum(problem.whitened_residuals(homographies) ** 2, axis=-1)
+    squared = problem.squared_residuals(entries)
     cost = np.minimum(squared, threshold**2).sum(axis=1)
     cost[~well_posed] = np.inf
     if not np.any(np.isfinite(cost)):
         return NoEstimate("degenerate points (collinear or coincident)", count)
     inliers = squared[int(np.argmin(cost))] < threshold**2
     for _ in range(_REFINEMENTS):
-        estimate = _fit_inliers(problem, inliers, required, flow_sigma_floor)
-        if isinstance(estimate, NoEstimate):
-            return estimate
-        residuals = problem.whitened_residuals(estimate.homography[None])[0]
-        refined = np.sum(residuals**2, axis=-1) < threshold**2
+        if np.count_nonzero(inliers) < required:
+            break
+        solved = _solve(problem, inliers)
+        if solved is None:
+            break
+        refined = problem.squared_residuals(solved[0][None])[0] < threshold**2
         if np.array_equal(refined, inliers):
-            return estimate
+            break
         inliers = refined
-    return _fit_inliers(problem, inliers, required, flow_sigma_floor)
-
-
-def _fit_inliers(
-    problem: _Problem, inliers: NDArray[np.bool_], required: int, flow_sigma_floor: float
-) -> HomographyEstimate | NoEstimate:
-    """:func:`_fit` on the inliers, or NoEstimate when fewer than ``required`` remain."""
-    count = int(np.count_nonzero(inliers))
-    if count < required:
-        return NoEstimate(f"too few inliers ({count} < {required})", len(problem.points), count)
+    found = int(np.count_nonzero(inliers))
+    if found < required:
+        return NoEstimate(f"too few inliers ({found} < {required})", count, found)
     return _fit(problem, inliers, flow_sigma_floor)
