@@ -226,23 +226,21 @@ def fly(
 
 def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
     """The clean flight and the flight with a box in view; ``full`` flies three times as long."""
+    return run_trajectory(Fig23Trajectory(duration=60.0 if full else 20.0), seed, progress)
+
+
+def run_trajectory(
+    trajectory: Fig23Trajectory, seed: int = 0, progress: ProgressCallback | None = None
+) -> BenchResult:
+    """The suite's figures on a given flight: clean, then with :func:`clutter_box` in view."""
     camera = crazyflie_fx798t()
-    trajectory = Fig23Trajectory(duration=60.0 if full else 20.0)
     frames = int(trajectory.duration * FRAME_RATE_HZ) + 1
     ground = GroundConfig(seed=seed)
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        clean = fly(
-            trajectory,
-            World(WorldConfig(ground=ground)),
-            camera,
-            seed,
-            None,
-            progress,
-            0,
-            2 * frames,
-        )
+        clean_world = World(WorldConfig(ground=ground))
+        clean = fly(trajectory, clean_world, camera, seed, None, progress, 0, 2 * frames)
         cluttered_world = World(WorldConfig(ground=ground, platform=clutter_box()))
         clutter = fly(trajectory, cluttered_world, camera, seed, None, progress, frames, 2 * frames)
     finally:
