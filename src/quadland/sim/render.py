@@ -10,12 +10,13 @@ one ``cv2.remap`` per plane: no intermediate pinhole image, no second
 interpolation. Planes are drawn back to front (ground, ground markers,
 platform, platform markers); bounded ones only inside the bounding box of
 their image and with sub-pixel, anti-aliased edges, the endless ground in
-bands that skip most of the rim. Rays that miss a plane (beyond its
+tiles that skip most of the rim. Rays that miss a plane (beyond its
 horizon) show the sky; pixels beyond the lens' fold radius
 (:meth:`CameraModel.valid_pixels`) show the lens' dark rim, never a folded
-image. The mipmap level is chosen per plane and frame (the geometric mean
-footprint over the view), so a strongly tilted view still aliases near its
-horizon.
+image. The mipmap level is chosen per frame for each bounded plane and for
+each tile of the ground (the geometric mean footprint of its pixels), so a
+tilted view is sharp near and smooth far, with a step in sharpness where
+neighbouring tiles differ by a level.
 
 The photometric model turns that ideal image (reflectance I, 0–255) into
 the frame a sensor delivers: averaging over the exposure (motion blur), the
@@ -52,9 +53,11 @@ logger = logging.getLogger(__name__)
 Image = NDArray[np.uint8]
 CameraPose = tuple[ArrayLike, ArrayLike]
 
-#: Horizontal bands in which the ground is drawn, to skip most of the lens' dark rim.
-_RIM_BANDS = 8
-#: Sample pixels per side of the grid that picks a plane's mipmap level.
+#: The ground is drawn in tiles (rows × columns of the frame), each with its own mipmap
+#: level and clipped to the lens' valid disc; a row's neighbours of equal level merge.
+_TILE_ROWS, _TILE_COLS = 6, 4
+#: Sample pixels per side of the grid that picks a tile's, or a bounded plane's, level.
+_TILE_SAMPLES = 3
 _LEVEL_GRID = 9
 #: Points per edge used to bound a plane's image; margin around it, px.
 _EDGE_SAMPLES = 24
@@ -126,6 +129,26 @@ class _Surface:
         return cls(texture, bounded, texture.texel_from_plane(), outline)
 
 
+@dataclass(frozen=True)
+class _RaySamples:
+    """Sample pixels: homogeneous rays (n, 3), the ray's change per step right and down
+    (n, 2 each), and whether those steps stay inside the lens' valid disc (n,)."""
+
+    rays: FloatArray
+    step_u: FloatArray
+    step_v: FloatArray
+    usable: NDArray[np.bool_]
+
+    @staticmethod
+    def concatenate(parts: Sequence[_RaySamples]) -> _RaySamples:
+        return _RaySamples(
+            rays=np.concatenate([part.rays for part in parts]),
+            step_u=np.concatenate([part.step_u for part in parts]),
+            step_v=np.concatenate([part.step_v for part in parts]),
+            usable=np.concatenate([part.usable for part in parts]),
+        )
+
+
 class Renderer:
     """Renders frames of one camera in one world.
 
@@ -151,11 +174,12 @@ class Renderer:
         self._rays = np.where(valid[..., None], rays, 0.0).astype(np.float32)
         self._rim_mask = np.where(valid, 255, 0).astype(np.uint8)
         self._ray_hull = _hull_points(rays[valid])
-        self._ray_area = _ray_area_per_pixel(self._rays, valid)
+        self._ray_steps, self._ray_steps_usable = _ray_steps_per_pixel(self._rays, valid)
         self._fold_radius, _ = camera.fold_radius
-        self._valid_bands = _bands_covering(valid)
-        self._full_box_samples: tuple[FloatArray, FloatArray] | None = None
-        self._full_box_samples = self._level_samples(self._full_box())
+        self._tiles = _tiles_covering(valid)
+        self._tile_samples = _RaySamples.concatenate(
+            [self._grid_samples(box, _TILE_SAMPLES) for box in self._tiles.values()]
+        )
         self._ground = _Surface.of(world.ground, bounded=False)
         self._markers = tuple(_Surface.of(marker.texture, bounded=True) for marker in world.markers)
         self._platform = (
@@ -264,20 +288,14 @@ class Renderer:
         all_in_front = bool(
             np.all(self._ray_hull @ texel_from_ray[2, :2] + texel_from_ray[2, 2] > 0)
         )
-        if surface.bounded:
-            box = self._image_box(surface, ray_from_plane)
-            if box is None:
-                return
-            boxes = [box]
-        else:
-            box, boxes = self._full_box(), self._valid_bands
-        level = self._mipmap_level(surface, texel_from_ray, box)
-        texel_from_ray = np.diag([0.5**level, 0.5**level, 1.0]) @ texel_from_ray
         border = cv2.BORDER_TRANSPARENT if surface.bounded else cv2.BORDER_REFLECT_101
-        for top, bottom, left, right in boxes:
+        for box, level in self._boxes_and_levels(surface, ray_from_plane, texel_from_ray):
+            top, bottom, left, right = box
             rays = self._rays[top:bottom, left:right]
+            texel_from_ray_at_level = texel_from_ray.copy()
+            texel_from_ray_at_level[:2] *= 0.5**level  # level k: pixel coordinates / 2^k
             maps = cv2.perspectiveTransform(
-                rays, texel_from_ray, dst=self._maps[top:bottom, left:right]
+                rays, texel_from_ray_at_level, dst=self._maps[top:bottom, left:right]
             )
             target = image[top:bottom, left:right]
             behind = None if all_in_front else _behind(rays, texel_from_ray[2])
@@ -287,6 +305,36 @@ class Renderer:
             cv2.remap(texture, maps, None, cv2.INTER_LINEAR, dst=target, borderMode=border)
             if behind is not None and not surface.bounded:
                 target[behind] = self.config.sky_gray
+
+    def _boxes_and_levels(
+        self, surface: _Surface, ray_from_plane: FloatArray, texel_from_ray: FloatArray
+    ) -> list[tuple[tuple[int, int, int, int], int]]:
+        """The image boxes to draw a plane in, each with its mipmap level.
+
+        A bounded plane: its image's bounding box (none if out of view). The ground: the
+        tiles, neighbours in a row with the same level merged into one box.
+        """
+        if surface.bounded:
+            box = self._image_box(surface, ray_from_plane)
+            if box is None:
+                return []
+            samples = self._grid_samples(box, _LEVEL_GRID)
+            (level,) = self._mipmap_levels(surface, texel_from_ray, samples, 1)
+            return [(box, level)]
+        levels = self._mipmap_levels(surface, texel_from_ray, self._tile_samples, len(self._tiles))
+        merged: list[tuple[tuple[int, int, int, int], int]] = []
+        previous_row = -1
+        for ((row, _), (top, bottom, left, right)), level in zip(
+            self._tiles.items(), levels, strict=True
+        ):
+            if merged and row == previous_row and merged[-1][1] == level:
+                (last_top, last_bottom, last_left, _), _ = merged[-1]
+                box = (min(top, last_top), max(bottom, last_bottom), last_left, right)
+                merged[-1] = (box, level)
+            else:
+                merged.append(((top, bottom, left, right), level))
+            previous_row = row
+        return merged
 
     def _full_box(self) -> tuple[int, int, int, int]:
         return 0, self.camera.height, 0, self.camera.width
@@ -316,41 +364,54 @@ class Renderer:
             return None
         return int(top), int(bottom), int(left), int(right)
 
-    def _mipmap_level(
-        self, surface: _Surface, texel_from_ray: FloatArray, box: tuple[int, int, int, int]
-    ) -> int:
-        """The pyramid level whose texels best match the pixels' footprint on the plane.
+    def _mipmap_levels(
+        self, surface: _Surface, texel_from_ray: FloatArray, samples: _RaySamples, groups: int
+    ) -> list[int]:
+        """Per group of sample pixels, the pyramid level whose texels match their footprint.
 
-        Footprint: level-0 texels per pixel, sqrt |det J| of the pixel → texel map, the
-        geometric mean over a grid of sample pixels in ``box`` that see the plane. For a
-        homography M, det ∂texel/∂ray = det M / w³ with w its third row · (ray, 1).
+        Footprint of a pixel: level-0 texels along the longer of its two sides mapped onto
+        the texture (as GPUs pick mipmaps: a tilted view blurs rather than aliases). A
+        group's level is the rounded mean of log2 footprint over its samples that see the
+        plane (a group without any takes the mean of all). ``samples``: group-major.
         """
-        rays, ray_area = self._level_samples(box)
-        mapped = rays @ texel_from_ray.T
+        mapped = samples.rays @ texel_from_ray.T
         w = mapped[:, 2]
-        keep = (w > 0) & (ray_area > 0)
+        keep = (w > 0) & samples.usable
+        safe_w = np.where(keep, w, 1.0)
+        texels = mapped[:, :2] / safe_w[:, None]
         if surface.bounded:
-            texels = mapped[:, :2] / np.where(keep, w, 1.0)[:, None]
             rows_px, cols_px = surface.texture.image.shape
             keep &= np.all((texels >= -0.5) & (texels <= (cols_px - 0.5, rows_px - 0.5)), axis=1)
         if not np.any(keep):
-            return 0
-        area = abs(np.linalg.det(texel_from_ray)) * ray_area[keep] / w[keep] ** 3
-        log2_footprint = 0.5 * float(np.log2(area).mean())  # of the geometric mean
-        level = max(round(log2_footprint), 0)
-        return min(level, len(surface.texture.pyramid) - 1)
+            return [0] * groups
+        # ∂texel/∂ray of a homography M at texel t: (M[:2, :2] − t ⊗ M[2, :2]) / w.
+        jacobian = texel_from_ray[None, :2, :2] - texels[:, :, None] * texel_from_ray[2, :2]
+        jacobian /= safe_w[:, None, None]
+        along_u = np.einsum("nij,nj->ni", jacobian, samples.step_u)
+        along_v = np.einsum("nij,nj->ni", jacobian, samples.step_v)
+        squared = np.maximum((along_u**2).sum(axis=1), (along_v**2).sum(axis=1))
+        log2_footprint = 0.5 * np.log2(np.where(keep, squared, 1.0))
+        log2_footprint = np.where(keep, log2_footprint, 0.0).reshape(groups, -1)
+        counts = keep.reshape(groups, -1).sum(axis=1)
+        overall = log2_footprint.sum() / counts.sum()
+        mean = np.where(counts > 0, log2_footprint.sum(axis=1) / np.maximum(counts, 1), overall)
+        levels = np.clip(np.round(mean), 0, len(surface.texture.pyramid) - 1)
+        return [int(level) for level in levels]
 
-    def _level_samples(self, box: tuple[int, int, int, int]) -> tuple[FloatArray, FloatArray]:
-        """Rays (n, 3; homogeneous) and ray areas (n,) of a grid of sample pixels in a box."""
-        if box == self._full_box() and self._full_box_samples is not None:
-            return self._full_box_samples
+    def _grid_samples(self, box: tuple[int, int, int, int], per_side: int) -> _RaySamples:
+        """A grid of ``per_side`` × ``per_side`` sample pixels in a box."""
         top, bottom, left, right = box
-        steps = np.arange(_LEVEL_GRID)
-        rows = top + (bottom - 1 - top) * steps // (_LEVEL_GRID - 1)
-        cols = left + (right - 1 - left) * steps // (_LEVEL_GRID - 1)
-        rays = self._rays[rows[:, None], cols[None, :]].reshape(-1, 2)
-        ray_area = self._ray_area[rows[:, None], cols[None, :]].ravel()
-        return np.column_stack([rays, np.ones(len(rays))]), ray_area
+        steps = np.arange(per_side) + 0.5
+        rows = (top + (bottom - top) * steps / per_side).astype(int)[:, None]
+        cols = (left + (right - left) * steps / per_side).astype(int)[None, :]
+        rays = self._rays[rows, cols].reshape(-1, 2)
+        ray_steps = self._ray_steps[rows, cols].reshape(-1, 2, 2)
+        return _RaySamples(
+            rays=np.column_stack([rays, np.ones(len(rays))]),
+            step_u=ray_steps[:, 0],
+            step_v=ray_steps[:, 1],
+            usable=self._ray_steps_usable[rows, cols].ravel(),
+        )
 
     # ------------------------------------------------------------- photometry
     def _tone_curve(self) -> NDArray[np.float32]:
@@ -402,29 +463,40 @@ def _checked_pose(pose: CameraPose) -> tuple[FloatArray, FloatArray]:
     return rotation, position
 
 
-def _ray_area_per_pixel(rays: NDArray[np.float32], valid: NDArray[np.bool_]) -> FloatArray:
-    """|det ∂ray/∂pixel| of each pixel (normalised units² per px²), by forward differences;
-    0 where the pixel or its right or lower neighbour is beyond the lens' valid disc."""
+def _ray_steps_per_pixel(
+    rays: NDArray[np.float32], valid: NDArray[np.bool_]
+) -> tuple[NDArray[np.float32], NDArray[np.bool_]]:
+    """The ray's change per pixel step, (H, W, 2 steps [u, v], 2), by forward differences;
+    and where both neighbours are inside the lens' valid disc (elsewhere it is meaningless)."""
     along_u = np.diff(rays, axis=1, append=rays[:, -1:] * 2 - rays[:, -2:-1])
     along_v = np.diff(rays, axis=0, append=rays[-1:] * 2 - rays[-2:-1])
-    area = np.abs(along_u[..., 0] * along_v[..., 1] - along_u[..., 1] * along_v[..., 0])
     usable = valid & np.roll(valid, -1, axis=1) & np.roll(valid, -1, axis=0)
-    return np.where(usable, area, 0.0)
+    return np.stack([along_u, along_v], axis=2), usable
 
 
-def _bands_covering(valid: NDArray[np.bool_]) -> list[tuple[int, int, int, int]]:
-    """Boxes (top, bottom, left, right) of horizontal bands that cover every valid pixel,
-    each as narrow as its rows allow: the endless ground is drawn in these, not on the rim."""
+def _tiles_covering(
+    valid: NDArray[np.bool_],
+) -> dict[tuple[int, int], tuple[int, int, int, int]]:
+    """Tiles (row, column) → box (top, bottom, left, right) of the frame's tile grid, each
+    shrunk to the valid pixels in it; tiles without any are left out. The endless ground
+    is drawn in these, not on the lens' rim."""
     rows, cols = valid.shape
-    if valid.all():
-        return [(0, rows, 0, cols)]
-    edges = np.linspace(0, rows, _RIM_BANDS + 1).astype(int)
-    bands = []
-    for top, bottom in itertools.pairwise(edges):
-        columns = np.flatnonzero(valid[top:bottom].any(axis=0))
-        if len(columns):
-            bands.append((int(top), int(bottom), int(columns[0]), int(columns[-1]) + 1))
-    return bands
+    row_edges = np.linspace(0, rows, _TILE_ROWS + 1).astype(int)
+    col_edges = np.linspace(0, cols, _TILE_COLS + 1).astype(int)
+    tiles = {}
+    for i, (top, bottom) in enumerate(itertools.pairwise(row_edges)):
+        for j, (left, right) in enumerate(itertools.pairwise(col_edges)):
+            inside = valid[top:bottom, left:right]
+            used_rows = np.flatnonzero(inside.any(axis=1))
+            used_cols = np.flatnonzero(inside.any(axis=0))
+            if len(used_rows):
+                tiles[(i, j)] = (
+                    int(top + used_rows[0]),
+                    int(top + used_rows[-1] + 1),
+                    int(left + used_cols[0]),
+                    int(left + used_cols[-1] + 1),
+                )
+    return tiles
 
 
 def _hull_points(points: FloatArray) -> FloatArray:
