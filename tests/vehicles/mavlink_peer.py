@@ -8,6 +8,7 @@ import time
 from quadland.vehicles.mavlink import mavlink, mavutil
 
 PX4_OFFBOARD = 6 << 16  # PX4 custom_mode: main mode in bits 16–23
+PX4_POSCTL = 3 << 16
 ARDUCOPTER_LOITER = 5
 ARDUCOPTER_GUIDED_NOGPS = 20
 

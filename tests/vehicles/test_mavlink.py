@@ -17,6 +17,7 @@ from mavlink_peer import (
     ARDUCOPTER_GUIDED_NOGPS,
     ARDUCOPTER_LOITER,
     PX4_OFFBOARD,
+    PX4_POSCTL,
     FakeAutopilot,
 )
 from scipy.spatial.transform import Rotation
@@ -179,6 +180,44 @@ def test_refuses_to_command_a_vehicle_in_the_wrong_mode() -> None:
             with pytest.raises(QuadlandError, match="mode LOITER, not one of"):
                 backend.send(command)
             assert peer.wait_for("SET_ATTITUDE_TARGET", timeout=0.3) is None
+    finally:
+        peer.close()
+
+
+def test_px4_gets_a_hover_stream_until_switched_to_offboard() -> None:
+    peer = FakeAutopilot(mavlink.MAV_AUTOPILOT_PX4, PX4_POSCTL)
+    heading = -0.6
+    peer.attitude = (0.0, 0.0, heading)
+    config = {"autopilot": "px4", "mode": "offboard", "vehicle_mass_kg": 1.0,
+              "gravity_mps2": 9.81, "hover_throttle": 0.4}  # fmt: skip
+    try:
+        with connect(peer, **config) as backend:
+            wait_attitude(backend)
+            assert backend.flight_mode == "POSCTL"
+            command = AttitudeThrustCommand(t=0.0, roll=0.2, pitch=0.0, yaw_rate=0.0, thrust=12.0)
+            with pytest.raises(QuadlandError, match="mode POSCTL"):
+                backend.send(command)
+            time.sleep(0.35)
+            with peer.lock:
+                stream = [m for m in peer.received if m.get_type() == "SET_ATTITUDE_TARGET"]
+            assert len(stream) >= 2  # ~10 Hz, so PX4 will accept OFFBOARD
+            for message in stream:  # level, current heading, hover throttle, no yaw rate
+                w, x, y, z = message.q
+                level = Rotation.from_euler("ZYX", [heading, 0.0, 0.0])
+                assert (Rotation.from_quat([x, y, z, w]).inv() * level).magnitude() < 1e-6
+                assert message.thrust == pytest.approx(0.4)
+                assert message.body_yaw_rate == 0.0
+            peer.custom_mode = PX4_OFFBOARD  # the pilot switches
+            deadline = time.monotonic() + 2.0
+            while backend.flight_mode != "OFFBOARD" and time.monotonic() < deadline:
+                time.sleep(0.01)
+            with peer.lock:
+                peer.received.clear()
+            time.sleep(0.3)
+            assert peer.wait_for("SET_ATTITUDE_TARGET", timeout=0.01) is None  # stream stopped
+            backend.send(command)
+            sent = peer.wait_for("SET_ATTITUDE_TARGET")
+            assert sent is not None and sent.thrust == pytest.approx(0.4 * 12.0 / 9.81)
     finally:
         peer.close()
 

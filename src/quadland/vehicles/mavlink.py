@@ -8,7 +8,9 @@ Two modes:
 * ``offboard``: we fly the vehicle with ``SET_ATTITUDE_TARGET`` from the
   §4.2 attitude + thrust command. The vehicle must be in one of the
   configured modes (PX4 ``OFFBOARD``, ArduCopter ``GUIDED``/``GUIDED_NOGPS``);
-  a vehicle in any other mode is never commanded.
+  a vehicle in any other mode is never given our controller's commands. PX4
+  accepts OFFBOARD only while setpoints stream, so until it is switched the
+  backend streams a level hover setpoint to it, which PX4 ignores in other modes.
 
 Frames. MAVLink reports the attitude of a body frame x forward, y right, z
 down (FRD) relative to a local North-East-Down world; quadland uses FLU and
@@ -84,6 +86,8 @@ ATTITUDE_TYPE_MASK = (
     mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
 )
+#: Rate of the level-hover stream PX4 needs before it accepts OFFBOARD (it wants > 2 Hz).
+HANDOVER_RATE_HZ = 10.0
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that disarms even in flight.
 FORCE_DISARM_MAGIC = 21196.0
 
@@ -100,6 +104,7 @@ class MavlinkConfig(StrictModel):
     source_system: int = Field(1, ge=1, le=255)
     source_component: int = Field(mavlink.MAV_COMP_ID_ONBOARD_COMPUTER, ge=1, le=255)
     heartbeat_period_s: float = Field(1.0, gt=0)
+    px4_handover_stream: bool = True
     connect_timeout_s: float = Field(5.0, gt=0)
     link_timeout_s: float = Field(3.0, gt=0)
     target_number: int = Field(0, ge=0, le=255)
@@ -173,6 +178,7 @@ class MavlinkBackend(VehicleBackend):
         self._target: tuple[int, int] | None = None
         self._last_heartbeat_in = -math.inf
         self._last_heartbeat_out = -math.inf
+        self._last_handover = -math.inf
         self._highres_seen = False
         self._commanding = False
         self._warned: set[str] = set()
@@ -253,8 +259,19 @@ class MavlinkBackend(VehicleBackend):
         if self._mode not in self.config.offboard_modes or not self.link_alive:
             self._warn_once("mode", f"vehicle left offboard control (mode {self._mode})")
             return
+        self._send_attitude_target(command)
+
+    def _send_attitude_target(self, command: AttitudeThrustCommand) -> None:
+        """SET_ATTITUDE_TARGET of a command; its yaw is the vehicle's current yaw.
+
+        Nothing is sent before the autopilot has reported its attitude (the
+        setpoint's yaw would be a guess).
+        """
         attitude = self._attitude
-        yaw = attitude.yaw if attitude is not None else 0.0
+        if attitude is None:
+            self._warn_once("no-attitude-cmd", "no ATTITUDE from the autopilot yet; not commanding")
+            return
+        yaw = attitude.yaw
         target = self._target or (1, 1)
         time_boot_ms = int((self._clock() - self._started) * 1000.0) & 0xFFFFFFFF
         self._write(
@@ -269,6 +286,28 @@ class MavlinkBackend(VehicleBackend):
             -command.yaw_rate,  # body z is down in FRD
             normalized_thrust(command.thrust, self.config),
         )
+
+    def _stream_handover(self, now: float) -> None:
+        """PX4 enters OFFBOARD only while setpoints stream: stream a level hover until it does.
+
+        Sent only in offboard configuration, to PX4, while the vehicle is NOT in an
+        offboard mode (PX4 ignores them then); the pipeline's commands take over
+        once it is. In offboard mode nothing but the pipeline's commands is sent,
+        so a stalled pipeline trips PX4's own offboard-loss failsafe.
+        """
+        config = self.config
+        if (
+            config.mode != "offboard"
+            or config.autopilot != "px4"
+            or not config.px4_handover_stream
+            or self._target is None
+            or self._mode in config.offboard_modes
+            or now - self._last_handover < 1.0 / HANDOVER_RATE_HZ
+        ):
+            return
+        self._last_handover = now
+        hover_n = config.vehicle_mass_kg * config.gravity_mps2
+        self._send_attitude_target(AttitudeThrustCommand(now, 0.0, 0.0, 0.0, hover_n))
 
     def send_landing_target(self, fix: LandmarkFix) -> None:
         """One LANDING_TARGET for a landmark fix (see the module notes for the frames).
@@ -349,6 +388,7 @@ class MavlinkBackend(VehicleBackend):
     def _run(self) -> None:
         while not self._inbox.closed.is_set():
             now = self._clock()
+            self._stream_handover(now)
             if now - self._last_heartbeat_out >= self.config.heartbeat_period_s:
                 self._last_heartbeat_out = now
                 self._write(
