@@ -80,6 +80,7 @@ def test_recording_replay_returns_every_message_exactly_in_delivery_order(tmp_pa
         assert frame.t == t and np.array_equal(frame.image, image)
         assert frame.camera == replay.camera
         assert delivered <= until < delivered + 0.02  # delivered after its latency, not at t
+    assert replay.end_time == pytest.approx(expected["frames"][-1][1])  # the last delivery
     times = [m.t if not isinstance(m, CameraFrame) else m.t + 0.03 for _, m in got]
     assert times == sorted(times)
 

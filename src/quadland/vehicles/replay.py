@@ -11,8 +11,9 @@ Two sources of logs:
 Messages are delivered when they reached the consumer in the live run: a
 recorded frame at its ``t_delivered`` (its ``t`` stays the mid-exposure time),
 sensor samples at their sensing time. So a replay hands the pipeline the
-same messages in the same order as the live run did. Commands sent to a
-replay go nowhere.
+same messages in the same order as the live run did. A bag does not say
+when the live consumer got each message, so its messages are delivered at
+their header stamps. Commands sent to a replay go nowhere.
 """
 
 from __future__ import annotations
