@@ -273,3 +273,33 @@ def test_ransac_without_consensus_gives_no_estimate() -> None:
     assert isinstance(estimate, NoEstimate)
     assert "too few inliers" in estimate.reason
     assert estimate.n_points == 40
+
+
+def test_prior_inliers_hypothesis_finds_the_plane_that_sampling_missed() -> None:
+    """One random sample only (usually contaminated): the previous frame's plane still wins."""
+    rng = np.random.default_rng(16)
+    v, w = np.array([0.3, 0.1, -0.1]), np.array([0.0, 0.2, 0.1])
+    ground, box = random_points(rng, 44), rng.uniform(-0.7, 0.0, (36, 2))
+    points = np.vstack([ground, box])
+    flow = np.vstack(
+        [
+            plane_flow(ground, v, w, np.array([0.0, 0.0, 1.0]), 1.0),
+            plane_flow(box, v, w, np.array([0.0, 0.0, 1.0]), 0.6),
+        ]
+    ) + rng.normal(0, 1e-3, (80, 2))
+    prior = np.zeros(80, dtype=bool)
+    prior[:30] = True  # part of the ground, as tracked from the previous frame
+    for seed in range(5):
+        estimate = ransac_continuous_homography(
+            points,
+            flow,
+            w,
+            threshold=4e-3,
+            rng=np.random.default_rng(seed),
+            iterations=1,
+            prior_inliers=prior,
+        )
+        assert isinstance(estimate, HomographyEstimate)
+        assert np.count_nonzero(estimate.inliers[:44]) >= 42
+        assert np.count_nonzero(estimate.inliers[44:]) == 0
+        assert np.linalg.norm(estimate.velocity_over_distance - v) < 3e-3

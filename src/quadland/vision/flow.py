@@ -391,14 +391,15 @@ class FlowEstimator:
         t: the frame's mid-exposure time, s. image: H×W uint8 gray (BGR is
         converted). gyro_body: the body's angular rate in {B}, rad/s, averaged
         over the interval from the previous frame to this one. camera_height:
-        the camera's distance from the ground plane, m (see
-        :func:`camera_height_above_ground`), or None for v/d only.
-        The estimate's ``t`` is the middle of the interval.
+        the camera's distance from the ground plane, m, at the middle of the
+        interval (see :func:`camera_height_above_ground`), or None for v/d
+        only. The estimate's ``t`` is the middle of the interval.
         """
         gray = self._gray(image)
         half = cv2.pyrDown(gray)
         problem = image_problem(half, self.tracker.half_mask, self.config)
         if problem is not None:
+            logger.debug("flow at t=%.3f s: %s", t, problem)
             self.reset()
             return NoEstimate(problem)
         previous_t, self._previous_t = self._previous_t, float(t)
@@ -434,6 +435,7 @@ class FlowEstimator:
             prior_inliers=np.isin(tracks.ids, self._plane_ids),
         )
         if isinstance(solution, NoEstimate):
+            logger.debug("flow at t=%.3f s: no estimate, %s", t, solution.reason)
             self._plane_ids = np.empty(0, dtype=np.int64)
             return solution
         self._plane_ids = tracks.ids[solution.inliers]
