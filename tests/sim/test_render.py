@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import cv2
@@ -384,3 +385,36 @@ def test_named_marker_design_renders_where_project_points_puts_it() -> None:
     # pupil-apriltags counts pixels from their corner: +0.5 px from OpenCV's centers.
     center = np.asarray(detections[0].center) - 0.5
     assert np.linalg.norm(center - project(camera, pose, np.zeros((1, 3)))[0]) < 0.5
+
+
+@pytest.mark.parametrize(("roll", "pitch"), [(0.52, 0.0), (0.0, 0.52), (0.35, 0.35)])
+def test_tilted_checker_matches_a_supersampled_reference(
+    tmp_path: Path, roll: float, pitch: float
+) -> None:
+    # 1.5 cm squares seen from 1 m, tilted 30°: resolved near the camera, far finer than a
+    # pixel toward the far edge. Aliasing shows as false low-frequency patterns: the
+    # 16 px local means then differ from those of a 3× supersampled, box-filtered render.
+    rows, cols = np.indices((2000, 2000)) // 3
+    checker = ((rows + cols) % 2 * 200 + 20).astype(np.uint8)
+    path = write_image(tmp_path / "checker.png", checker)
+    world = World(WorldConfig.model_validate({"ground": {"texture": path, "extent_m": 10.0}}))
+    camera = vrep_512()
+    scale = 3
+    fine = dataclasses.replace(
+        camera,
+        width=camera.width * scale,
+        height=camera.height * scale,
+        fx=camera.fx * scale,
+        fy=camera.fy * scale,
+        cx=camera.cx * scale + (scale - 1) / 2,
+        cy=camera.cy * scale + (scale - 1) / 2,
+    )
+    pose = camera_pose(1.0, roll, pitch, 0.2, np.zeros(3), (0.0, 0.0))
+    image = Renderer(camera, world, NOISELESS).render_ideal([pose], 0.0).astype(np.float32)
+    reference = cv2.resize(
+        Renderer(fine, world, NOISELESS).render_ideal([pose], 0.0),
+        camera.size,
+        interpolation=cv2.INTER_AREA,
+    ).astype(np.float32)
+    local_error = cv2.blur(image - reference, (16, 16))[8:-8, 8:-8]
+    assert np.abs(local_error).max() < 5.0  # one mipmap level for the whole view: 12
