@@ -147,3 +147,10 @@ def test_non_rotation_mount_is_refused() -> None:
             cy=5,
             rotation_body_camera=np.diag([1.0, 1.0, 2.0]),
         )
+
+
+def test_camera_equality_compares_values() -> None:
+    assert crazyflie_fx798t() == crazyflie_fx798t()
+    assert crazyflie_fx798t() != vrep_512()
+    moved = crazyflie_fx798t().with_mount(np.eye(3)[[1, 0, 2]] * [1, 1, -1], [0, 0, 0])
+    assert moved != crazyflie_fx798t()

@@ -42,7 +42,7 @@ _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-
 _REPROJECTION_TOLERANCE_PX = 1e-3
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CameraModel:
     """Intrinsics (pixels), distortion (OpenCV k1, k2, p1, p2, k3) and mounting.
 
@@ -89,6 +89,19 @@ class CameraModel:
             np.asarray(self.translation_body_camera, dtype=float).reshape(3),
         )
         object.__setattr__(self, "distortion", tuple(float(c) for c in self.distortion))
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CameraModel):
+            return NotImplemented
+        return (
+            (self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.distortion)
+            == (other.width, other.height, other.fx, other.fy, other.cx, other.cy,
+                other.distortion)
+            and np.array_equal(self.rotation_body_camera, other.rotation_body_camera)
+            and np.array_equal(self.translation_body_camera, other.translation_body_camera)
+        )  # fmt: skip
+
+    __hash__ = None  # type: ignore[assignment]  (mutable arrays inside)
 
     # ------------------------------------------------------------------ basics
     @property

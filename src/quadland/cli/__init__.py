@@ -22,6 +22,8 @@ COMMAND_MODULES = (
     "quadland.cli.camera",
     "quadland.cli.sim",
     "quadland.cli.marker",
+    "quadland.cli.calibrate",
+    "quadland.cli.companion",
 )
 
 console = Console()

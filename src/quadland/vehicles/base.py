@@ -31,7 +31,11 @@ SensorMessage = ImuSample | Attitude | CameraFrame | RangeSample
 
 #: Backend name → "module:Class". Imported on demand, so optional hardware
 #: libraries (cflib, pymavlink) are needed only by the backend that uses them.
-BACKENDS: dict[str, str] = {}
+BACKENDS: dict[str, str] = {
+    "crazyflie": "quadland.vehicles.crazyflie:CrazyflieBackend",
+    "mavlink": "quadland.vehicles.mavlink:MavlinkBackend",
+    "replay": "quadland.vehicles.replay:ReplayBackend",
+}
 
 
 class VehicleBackend(ABC):
