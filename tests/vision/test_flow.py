@@ -320,3 +320,26 @@ def test_lens_jacobian_matches_finite_differences() -> None:
             - camera.normalized_to_pixels(camera.distort_normalized(points - offset))
         ) / (2 * step)
         np.testing.assert_allclose(lens_jacobian(camera, points)[:, :, axis], numeric, atol=1e-5)
+
+
+def test_features_stay_spread_while_the_view_zooms_out() -> None:
+    """A rising camera: the tracked features converge on the image center; the periodic
+    top-up keeps every cell of the grid supplied."""
+    camera = vrep_512()
+    texture = ground_texture()
+    center = 0.5 * (TEXTURE_SIDE - 1)
+    tracker = FeatureTracker(camera)
+    for k in range(25):
+        scale = 0.97**k  # image pixels per texel
+        image_from_texture = np.array(
+            [
+                [scale, 0.0, 255.5 - scale * center],
+                [0.0, scale, 255.5 - scale * center],
+                [0.0, 0.0, 1.0],
+            ]
+        )
+        image = cv2.warpPerspective(texture, image_from_texture, (512, 512), flags=cv2.INTER_AREA)
+        tracks = tracker.track(image)
+    pixels = camera.normalized_to_pixels(tracks.current)
+    cells = (pixels[:, 1] // 171).astype(int) * 4 + (pixels[:, 0] // 128).astype(int)
+    assert np.all(np.bincount(cells, minlength=12) >= 2)
