@@ -41,7 +41,7 @@ _WHITE = 255
 #: leg x-extent, leg y-extent and bar y-extent; the bar sits above the middle.
 H_LEG_X = (0.15, 0.35)
 H_HALF_HEIGHT = 0.4
-H_BAR_Y = (0.1, 0.3)
+H_BAR_Y = (0.06, 0.26)
 #: Radius of the circle / proposed disc, units of S.
 DISC_RADIUS = 0.4
 #: Scale of the white H inside the proposed disc.

@@ -29,6 +29,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -46,6 +47,8 @@ from quadland.markers import (
     NESTED_DISC_RADIUS,
     NESTED_LEVELS,
     NESTED_RATIO,
+    marker_image,
+    nested_level_image,
 )
 from quadland.messages import Attitude, LandmarkFix
 from quadland.vision.contours import (
@@ -124,6 +127,9 @@ class LandmarkConfig(StrictModel):
         None, ge=1, le=10, description="features needed while locked; None: per strategy"
     )
     max_area_change: float = Field(2.0, gt=1, description="allowed blob area ratio while locked")
+    min_correlation: float | None = Field(
+        None, ge=-1, le=1, description="pattern check at the pose; None: per strategy"
+    )
     working_radius_px: float = Field(
         32.0, gt=4, description="a locked ROI is downsampled so the marker is about this big"
     )
@@ -201,7 +207,38 @@ class _TrackState:
     center_px: FloatArray = field(default_factory=lambda: np.zeros(2))
     radius_px: float = 0.0
     pixel_area: float = 0.0
+    perimeter_px: float = 0.0
     last_fix: LandmarkFix | None = None
+
+
+#: Side of the grid on which the marker pattern is checked, and the share of
+#: its points that must be in view.
+_VERIFY_GRID = 24
+_MIN_VERIFIED_FRACTION = 0.8
+
+
+def _normalized_correlation(a: NDArray, b: NDArray) -> float:
+    a = a.astype(np.float64) - a.mean()
+    b = b.astype(np.float64) - b.mean()
+    denominator = np.sqrt(np.dot(a, a) * np.dot(b, b))
+    return float(np.dot(a, b) / denominator) if denominator > 0 else 0.0
+
+
+@lru_cache(maxsize=16)
+def _verification_grid(design: str, level: int) -> tuple[FloatArray, FloatArray, NDArray]:
+    """Marker values (N²,), grid points (N², 2) in units of the marker size (y up), and
+    which points lie well inside a disc design's disc (its discriminating inside)."""
+    image = (
+        nested_level_image(level, _VERIFY_GRID)
+        if design == "nested"
+        else marker_image(design, _VERIFY_GRID)
+    )
+    centers = (np.arange(_VERIFY_GRID) + 0.5) / _VERIFY_GRID - 0.5
+    x, y = np.meshgrid(centers, -centers)
+    grid = np.column_stack([x.ravel(), y.ravel()])
+    disc = {"proposed": DISC_RADIUS, "nested": NESTED_DISC_RADIUS}.get(design, 0.0)
+    interior = np.hypot(grid[:, 0], grid[:, 1]) < 0.85 * disc
+    return image.astype(np.float64).ravel(), grid, interior
 
 
 def check_frame(image: NDArray[np.uint8], camera: CameraModel) -> NDArray[np.uint8]:
@@ -242,6 +279,8 @@ class LandmarkDetector:
         # Without de-rotation (strategy I) perspective distorts the invariants.
         search, tracked = (10, 8) if self.uses_imu else (8, 7)
         self._search_score = self.config.search_score or search
+        # Without de-rotation the pattern is checked through an unmodelled tilt.
+        self._min_correlation = self.config.min_correlation or (0.75 if self.uses_imu else 0.5)
         # A nested level's key dots must be resolved to tell the levels apart.
         self._min_area_px = max(
             self.config.min_contour_area_px,
@@ -324,6 +363,7 @@ class LandmarkDetector:
             center_px=(lo + hi) / 2.0,
             radius_px=float(np.linalg.norm(hi - lo)) / 2.0,
             pixel_area=float(cv2.contourArea(blobs.contours[candidate.index])) * window.scale**2,
+            perimeter_px=float(len(blobs.contours[candidate.index]) * window.scale),
             last_fix=detection.fix,
         )
         return detection
@@ -357,7 +397,16 @@ class LandmarkDetector:
         blobs = find_blobs(binary)
         best: _Candidate | None = None
         outer = blobs.is_outer()
-        for index, contour in enumerate(blobs.contours):
+        # Cheapest test first, on all contours at once: enough points, and while
+        # locked a perimeter (px) like the last one's.
+        lengths = np.array([len(c) for c in blobs.contours]) * window.scale
+        keep = outer & (lengths >= self.config.min_contour_points)
+        if locked and self._state.perimeter_px > 0:
+            ratio = lengths / self._state.perimeter_px
+            change = self.config.max_area_change
+            keep &= (ratio >= 1.0 / change) & (ratio <= change)
+        for index in np.flatnonzero(keep):
+            contour = blobs.contours[index]
             candidate = self._classify(blobs, index, contour, window, rotation_vc, locked, outer)
             if candidate is not None and (best is None or candidate.distance < best.distance):
                 best = candidate
@@ -439,7 +488,7 @@ class LandmarkDetector:
                 return None
             hole = max(holes, key=lambda c: hole_areas[c])
             hole_descriptor = describe(hole_views[hole])
-            if hole_descriptor is None or hole_model.score(hole_descriptor) < needed - 1:
+            if hole_descriptor is None or hole_model.score(hole_descriptor) < needed:
                 return None
             distance += hole_model.distance(hole_descriptor)
         return _Candidate(index, pad_view, distance, hole=hole)
@@ -555,13 +604,67 @@ class LandmarkDetector:
         size_px = float(np.linalg.norm(hi - lo))
         tilt_sigma = config.tilt_sigma_rad if self.uses_imu else config.level_tilt_sigma_rad
         covariance = fix_covariance(height, size_px, blur, tilt_sigma)
+        level_size = size * (NESTED_RATIO**candidate.level if self.design == "nested" else 1.0)
+        correlation = self._correlation(
+            frame, center, height, pose_yaw, level_size, candidate.level, rotation_vc
+        )
+        if not correlation >= self._min_correlation:
+            return LandmarkDetection(t, None, f"pattern check failed (r = {correlation:.2f})")
         fix = LandmarkFix(t=t, position=position, yaw=yaw, covariance=covariance, strategy=strategy)
-        center_px = self._project_center(center, rotation_vc)
+        center_px = self._pad_view_to_pixels(center.reshape(1, 2), rotation_vc)[0]
         return LandmarkDetection(t, fix, "", center_px, None, size_px)
 
-    def _project_center(self, center_pad_view: FloatArray, rotation_vc: FloatArray) -> FloatArray:
-        """Distorted pixel of the marker center seen at ``center_pad_view``."""
-        level = pad_view_to_level(center_pad_view.reshape(1, 2))[0]
-        ray = rotation_vc.T @ np.array([level[0], level[1], 1.0])
-        normalized = self.camera.distort_normalized((ray[:2] / ray[2]).reshape(1, 2))
-        return self.camera.normalized_to_pixels(normalized)[0]
+    def _pad_view_to_pixels(self, pad_view: FloatArray, rotation_vc: FloatArray) -> FloatArray:
+        """Distorted pixels (N, 2) of pad-view points (N, 2); NaN where no ray is imaged."""
+        level = pad_view_to_level(pad_view)
+        rays = np.column_stack([level, np.ones(len(level))]) @ rotation_vc  # (R_VCᵀ r)ᵀ
+        with np.errstate(divide="ignore", invalid="ignore"):
+            normalized = rays[:, :2] / rays[:, 2:3]
+        pixels = self.camera.normalized_to_pixels(self.camera.distort_normalized(normalized))
+        nearest = np.rint(np.nan_to_num(pixels, nan=-1.0)).astype(np.intp)
+        inside = (
+            (rays[:, 2] > 0)
+            & (nearest[:, 0] >= 0)
+            & (nearest[:, 0] < self.camera.width)
+            & (nearest[:, 1] >= 0)
+            & (nearest[:, 1] < self.camera.height)
+        )
+        valid = np.zeros(len(pixels), dtype=bool)
+        valid[inside] = self._valid[nearest[inside, 1], nearest[inside, 0]]
+        pixels[~valid] = np.nan
+        return pixels
+
+    def _correlation(
+        self,
+        frame: NDArray[np.uint8],
+        center: FloatArray,
+        height: float,
+        yaw: float,
+        marker_size: float,
+        level: int,
+        rotation_vc: FloatArray,
+    ) -> float:
+        """Correlation of the frame with the marker image placed at the estimated pose.
+
+        The marker (with its white margin) is sampled on a grid and each grid
+        point is carried to the frame through the estimated pad view; a blob
+        that merely resembles the marker's outline (a ring, a letter) does not
+        reproduce its inside and margin.
+        """
+        template, grid, interior = _verification_grid(self.design, level)
+        cos_y, sin_y = np.cos(yaw), np.sin(yaw)
+        rotate = np.array([[cos_y, sin_y], [-sin_y, cos_y]])  # Rz(−ψ)
+        pad_view = center + (grid * marker_size) @ rotate.T / height
+        pixels = self._pad_view_to_pixels(pad_view, rotation_vc)
+        seen = np.isfinite(pixels).all(axis=1)
+        seen &= (pixels[:, 0] >= 0) & (pixels[:, 0] <= frame.shape[1] - 1)
+        seen &= (pixels[:, 1] >= 0) & (pixels[:, 1] <= frame.shape[0] - 1)
+        if seen.mean() < _MIN_VERIFIED_FRACTION:
+            return float("nan")
+        points = pixels[seen].astype(np.float32).reshape(1, -1, 2)
+        sampled = cv2.remap(frame, points[..., 0], points[..., 1], cv2.INTER_LINEAR).ravel()
+        whole = _normalized_correlation(sampled, template[seen])
+        inside = interior[seen]
+        if not inside.any():
+            return whole
+        return min(whole, _normalized_correlation(sampled[inside], template[seen][inside]))
