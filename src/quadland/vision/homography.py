@@ -72,7 +72,8 @@ class HomographyEstimate:
     distance, v / d in {C}, 1/s. normal: unit plane normal in {C}, toward the
     plane (undefined when v = 0). covariance: 3×3 of velocity_over_distance,
     1/s². inliers: (N,) mask of the points used. residual_rms: RMS flow
-    residual of the inliers, normalised units per second.
+    residual of the inliers, in the units of the residual weights per second
+    (normalised units per second without weights).
     """
 
     homography: FloatArray
@@ -191,6 +192,7 @@ def _problem(
     angular_velocity_camera: ArrayLike,
     residual_weights: ArrayLike | None,
 ) -> _Problem | NoEstimate:
+    """Checked, derotated input, or why it cannot be used."""
     xy = np.asarray(points, dtype=float).reshape(-1, 2)
     uv = np.asarray(flow, dtype=float).reshape(-1, 2)
     omega = np.asarray(angular_velocity_camera, dtype=float).reshape(3)
