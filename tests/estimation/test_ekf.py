@@ -294,3 +294,22 @@ def test_yaw_is_relative_to_the_landmark_once_seen():
     ekf.update(fix(0.0, [0.0, 0.0, 1.0], yaw=-0.3))
     assert ekf.estimate().attitude.yaw == pytest.approx(-0.3)
     assert ekf.state[9] == pytest.approx(-0.7)
+
+
+@pytest.mark.parametrize("corrects", [False, True])
+def test_horizontal_flow_corrects_the_height_only_when_configured(corrects):
+    ekf = Ekf(EkfConfig(flow_corrects_height=corrects))
+    ekf.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, 0.0))
+    ekf.update(fix(0.0, [0.0, 0.0, 1.0], std=0.05, yaw=0.0))  # height known to 5 cm
+    metric = FlowVelocity(0.0, np.array([0.5, 0.0, 0.0]), np.zeros(3), np.eye(3) * 1e-6, 60, 50)
+    ekf.update(metric)
+    height = ekf.state[2]
+    # 0.5 m/s seen as 0.5/0.9 1/s: the scale says the height is 0.9 m.
+    v_over_d = np.array([0.5 / 0.9, 0.0, 0.0])
+    assert ekf.update(FlowVelocity(0.0, None, v_over_d, np.eye(3) * 1e-4, 60, 50)).status == (
+        "accepted"
+    )
+    if corrects:
+        assert ekf.state[2] - height < -0.02
+    else:
+        assert ekf.state[2] == pytest.approx(height, abs=1e-9)

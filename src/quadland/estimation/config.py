@@ -71,6 +71,13 @@ class EkfConfig(StrictModel):
         0.5, gt=0.0, description="v/d flow is used only while σz/z is below this"
     )
     range_std: float = Field(0.02, gt=0.0, description="σ of one range reading, m")
+    flow_corrects_height: bool = Field(
+        False,
+        description="let the horizontal rows of v/d flow correct the height (scale seen "
+        "through the IMU's accelerations). Off, those rows only count the height's "
+        "uncertainty (Schmidt 'consider'): the EKF's linearisation over-trusts that weak "
+        "information and drifts overconfidently. The vertical row always corrects it.",
+    )
     min_range_cos_tilt: float = Field(
         0.5, gt=0.0, le=1.0, description="range readings at larger tilts are ignored"
     )

@@ -83,6 +83,8 @@ MeasurementStatus = Literal[
 ]
 
 _PRIOR_HEIGHT = 1.0
+#: Gain entries of the height (state 2) from the body x, y rows of v/d flow.
+_HORIZONTAL_FLOW_ON_HEIGHT = (2, slice(0, 2))
 
 
 class EstimationInputError(InputDataError):
@@ -380,6 +382,7 @@ class Ekf:
         if record.kind == "landmark":
             self._apply_landmark(record, rotation, roll, pitch, yaw)
             return
+        frozen_gain = None
         if record.kind == "flow":
             message = record.message
             assert isinstance(message, FlowVelocity)
@@ -387,6 +390,8 @@ class Ekf:
                 predicted, jacobian = body_velocity_model(self._x, rotation)
             elif self._height_known():
                 predicted, jacobian = velocity_over_height_model(self._x, rotation)
+                if not self.config.flow_corrects_height:
+                    frozen_gain = _HORIZONTAL_FLOW_ON_HEIGHT
             else:
                 self._decide(record, "skipped")
                 return
@@ -398,7 +403,7 @@ class Ekf:
                 self._decide(record, "skipped")
                 return
             predicted, jacobian = range_model(self._x, rotation)
-        accepted = self._kalman_update(record, record.value - predicted, jacobian)
+        accepted = self._kalman_update(record, record.value - predicted, jacobian, frozen_gain)
         self._decide(record, "accepted" if accepted else "rejected")
 
     def _height_known(self) -> bool:
@@ -481,9 +486,19 @@ class Ekf:
         self._flags = _Flags(initialised=True, newest_measurement=newest, rejections=())
 
     def _kalman_update(
-        self, record: MeasurementRecord, innovation: FloatArray, jacobian: FloatArray
+        self,
+        record: MeasurementRecord,
+        innovation: FloatArray,
+        jacobian: FloatArray,
+        frozen_gain: tuple[int, slice] | None = None,
     ) -> bool:
-        """Gate the innovation (χ²) and, if it passes, update with the Joseph form."""
+        """Gate the innovation (χ²) and, if it passes, update with the Joseph form.
+
+        ``frozen_gain`` (state index, measurement rows): those rows must not
+        correct that state (Schmidt–Kalman "consider"): its uncertainty still
+        enters the innovation covariance, its gain there is zero, and the
+        Joseph form keeps the covariance right for the gain used.
+        """
         P = self._P
         PHt = P @ jacobian.T
         S = jacobian @ PHt + record.noise
@@ -493,6 +508,8 @@ class Ekf:
         if not distance2 <= self._gates[innovation.shape[0]]:
             return False
         gain = PHt @ S_inv
+        if frozen_gain is not None:
+            gain[frozen_gain] = 0.0
         self._x += gain @ innovation
         self._x[YAW_OFFSET] = wrap_angle(self._x[YAW_OFFSET])
         i_kh = np.eye(STATE_DIM) - gain @ jacobian

@@ -1,0 +1,484 @@
+"""``quadland bench ekf``: the thesis' §6.2.1.3 EKF run (Fig. 25) and its stress variants.
+
+The vehicle starts over the AprilTag at the origin, flies out to a square
+around it at 0.3 m/s (1 m height, corners at (±1, ±1) m), rotating 90°
+between every two corners, loses the tag away from the origin, flies one
+lap on IMU and optical flow, and re-acquires the tag on the way back.
+
+Two layers:
+
+* the **trajectory and the IMU** (:class:`SquareLapTrajectory`, the
+  simulator's :class:`~quadland.sim.imu.Imu`: noise, bias, attitude error);
+* a pluggable **measurement source** (:class:`MeasurementSource`). The one
+  here, :class:`SyntheticSensors`, makes landmark fixes and flow from the
+  truth plus noise at the rates, view limits and processing delays of the
+  real modules ("synthetic sensors" mode). A source running the landmark
+  and flow modules on rendered frames plugs in the same way.
+
+Variants on the same noise draws: zero and 150 ms landmark latency, and 5%
+of the landmark fixes replaced by false fixes 0.5–2 m away.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import numpy as np
+
+from quadland.bench import ProgressCallback
+from quadland.bench.result import BenchResult
+from quadland.camera import CameraModel, vrep_512
+from quadland.estimation.config import EkfConfig
+from quadland.estimation.ekf import Ekf, Measurement, MeasurementRecord
+from quadland.estimation.models import rotation_zyx_into
+from quadland.geometry import FloatArray, camera_pose_in_world
+from quadland.messages import Attitude, FlowVelocity, GroundTruth, ImuSample, LandmarkFix
+from quadland.sim.imu import Imu, ImuConfig
+from quadland.sim.trajectories import angular_velocity_body
+
+GRAVITY = 9.81
+IMU_RATE_HZ = 500.0
+#: Samples of the error statistics: every this many IMU samples (50 Hz).
+EVALUATE_EVERY = 10
+
+
+# ------------------------------------------------------------------ trajectory
+@dataclass(frozen=True)
+class _Segment:
+    start_time: float
+    duration: float
+    start: FloatArray
+    direction: FloatArray
+    length: float
+    start_yaw: float
+    yaw_change: float
+
+
+@dataclass(frozen=True)
+class SquareLapTrajectory:
+    """Out from the origin, one lap of a square around it, back (a KinematicTrajectory).
+
+    Each straight leg accelerates over ``ramp_time`` (raised-cosine speed),
+    cruises at ``speed`` and stops at its end; the yaw turns 90° per side
+    (45° on the half sides), in proportion to the distance flown. The body
+    is tilted as a quadrotor must be to accelerate: z_B along a + g e_z.
+    """
+
+    half_side: float = 1.0
+    height: float = 1.0
+    speed: float = 0.3
+    ramp_time: float = 1.5
+    hover_before: float = 4.0
+    hover_after: float = 4.0
+    duration: float = field(init=False)
+    segments: tuple[_Segment, ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        s, h = self.half_side, self.height
+        corners = [(0, 0), (s, 0), (s, s), (-s, s), (-s, -s), (s, -s), (s, 0), (0, 0)]
+        points = [np.array([x, y, h], dtype=float) for x, y in corners]
+        yaw_changes = [0.0, math.pi / 4, math.pi / 2, math.pi / 2, math.pi / 2, math.pi / 4, 0.0]
+        ramp_distance = self.speed * self.ramp_time / 2.0
+        segments, t, yaw = [], self.hover_before, 0.0
+        for start, end, yaw_change in zip(points[:-1], points[1:], yaw_changes, strict=True):
+            length = float(np.linalg.norm(end - start))
+            if length < 2.0 * ramp_distance:
+                raise ValueError("legs must be longer than speed·ramp_time")
+            duration = 2.0 * self.ramp_time + (length - 2.0 * ramp_distance) / self.speed
+            direction = (end - start) / length
+            segments.append(_Segment(t, duration, start, direction, length, yaw, yaw_change))
+            t += duration
+            yaw += yaw_change
+        object.__setattr__(self, "segments", tuple(segments))
+        object.__setattr__(self, "duration", t + self.hover_after)
+
+    def _progress(self, tau: float, length: float, duration: float) -> tuple[float, float, float]:
+        """Distance, speed and acceleration along a leg after tau seconds on it."""
+        v, ramp = self.speed, self.ramp_time
+        if tau <= 0.0:
+            return 0.0, 0.0, 0.0
+        if tau >= duration:
+            return length, 0.0, 0.0
+        if tau < ramp:
+            phase = math.pi * tau / ramp
+            return (
+                0.5 * v * (tau - ramp / math.pi * math.sin(phase)),
+                0.5 * v * (1.0 - math.cos(phase)),
+                0.5 * v * math.pi / ramp * math.sin(phase),
+            )
+        remaining = duration - tau
+        if remaining < ramp:
+            phase = math.pi * remaining / ramp
+            return (
+                length - 0.5 * v * (remaining - ramp / math.pi * math.sin(phase)),
+                0.5 * v * (1.0 - math.cos(phase)),
+                -0.5 * v * math.pi / ramp * math.sin(phase),
+            )
+        return 0.5 * v * ramp + v * (tau - ramp), v, 0.0
+
+    def _state(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+        """Position, velocity, acceleration (in {W}) and yaw at time t."""
+        segment = self.segments[0]
+        for candidate in self.segments:
+            if t >= candidate.start_time:
+                segment = candidate
+        distance, speed, acceleration = self._progress(
+            t - segment.start_time, segment.length, segment.duration
+        )
+        direction = segment.direction
+        yaw = segment.start_yaw + segment.yaw_change * distance / segment.length
+        return (
+            segment.start + direction * distance,
+            direction * speed,
+            direction * acceleration,
+            yaw,
+        )
+
+    def pose(self, t: float) -> tuple[FloatArray, FloatArray]:
+        position, _, acceleration, yaw = self._state(t)
+        return position, _tilted_rotation(acceleration, yaw)
+
+    def ground_truth(self, t: float) -> GroundTruth:
+        position, velocity, acceleration, yaw = self._state(t)
+        return GroundTruth(
+            t=t,
+            position=position,
+            velocity=velocity,
+            acceleration=acceleration,
+            rotation=_tilted_rotation(acceleration, yaw),
+            angular_velocity=angular_velocity_body(self, t),
+        )
+
+
+def _tilted_rotation(acceleration: FloatArray, yaw: float) -> FloatArray:
+    """R_WB = Rz(yaw) Ry(θ) Rx(φ) with z_B along a + g e_z (DESIGN §5, θ*, φ*)."""
+    ax, ay, az = acceleration
+    thrust_z = az + GRAVITY
+    forward = ax * math.cos(yaw) + ay * math.sin(yaw)
+    pitch = math.atan2(forward, thrust_z)
+    roll = math.atan(math.cos(pitch) * (ax * math.sin(yaw) - ay * math.cos(yaw)) / thrust_z)
+    return rotation_zyx_into(np.empty((3, 3)), roll, pitch, yaw)
+
+
+# ------------------------------------------------------------- measurements
+@dataclass(frozen=True)
+class SensedMeasurement:
+    """A measurement and how long after its sensing time it reaches the filter, s."""
+
+    message: Measurement
+    delay: float
+
+
+class MeasurementSource(Protocol):
+    """Makes the filter's aiding measurements for a run from its ground truth."""
+
+    name: str
+
+    def measurements(
+        self, truth: Sequence[GroundTruth], rng: np.random.Generator
+    ) -> list[SensedMeasurement]: ...
+
+
+@dataclass(frozen=True)
+class SyntheticSensors:
+    """Landmark fixes and optical flow from the truth plus noise ("synthetic sensors" mode).
+
+    Fixes: ``fix_rate_hz`` while the whole tag (side ``tag_size``, at the
+    origin) lies inside the camera image with a margin, detected with
+    probability ``detection_probability``; σ of x, y grows linearly and of z
+    quadratically with height (as a pose from a tag's image does), the
+    reported covariance is that σ; processing delay uniform in
+    ``fix_delay``. Flow: v/d in {B} at ``flow_rate_hz`` with white noise of
+    σ ``flow_std`` per body axis (1/s; at 1 m, about the RMS errors the
+    thesis measured for its flow, 0.005, 0.004, 0.012 m/s) and delay in
+    ``flow_delay``.
+    """
+
+    name: str = "synthetic sensors"
+    camera: CameraModel = field(default_factory=vrep_512)
+    tag_size: float = 0.08
+    margin_px: float = 10.0
+    fix_rate_hz: float = 10.0
+    detection_probability: float = 0.95
+    fix_std_per_m: float = 0.008
+    fix_z_std_per_m2: float = 0.012
+    fix_yaw_std: float = math.radians(1.0)
+    fix_delay: tuple[float, float] = (0.04, 0.12)
+    flow_rate_hz: float = 30.0
+    flow_std: tuple[float, float, float] = (0.006, 0.006, 0.012)
+    flow_delay: tuple[float, float] = (0.01, 0.03)
+
+    def tag_visible(self, truth: GroundTruth) -> bool:
+        """Whether all four tag corners image inside the frame, margin included."""
+        rotation_wc, position_wc = camera_pose_in_world(
+            truth.rotation,
+            truth.position,
+            self.camera.rotation_body_camera,
+            self.camera.translation_body_camera,
+        )
+        half = self.tag_size / 2.0
+        corners = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
+        pixels = self.camera.project((corners - position_wc) @ rotation_wc)
+        margin = self.margin_px
+        return bool(
+            np.all(np.isfinite(pixels))
+            and np.all(pixels[:, 0] >= margin)
+            and np.all(pixels[:, 0] <= self.camera.width - 1 - margin)
+            and np.all(pixels[:, 1] >= margin)
+            and np.all(pixels[:, 1] <= self.camera.height - 1 - margin)
+        )
+
+    def measurements(
+        self, truth: Sequence[GroundTruth], rng: np.random.Generator
+    ) -> list[SensedMeasurement]:
+        times = np.array([sample.t for sample in truth])
+        out: list[SensedMeasurement] = []
+        for t in np.arange(0.0, times[-1], 1.0 / self.fix_rate_hz):
+            sample = truth[int(np.searchsorted(times, t))]
+            if self.tag_visible(sample) and rng.random() < self.detection_probability:
+                out.append(SensedMeasurement(self._fix(sample, rng), rng.uniform(*self.fix_delay)))
+        for t in np.arange(0.0, times[-1], 1.0 / self.flow_rate_hz):
+            sample = truth[int(np.searchsorted(times, t))]
+            v_over_d = sample.rotation.T @ sample.velocity / sample.position[2]
+            flow = FlowVelocity(
+                t=sample.t,
+                velocity=None,
+                velocity_over_height=v_over_d + rng.normal(0.0, self.flow_std, 3),
+                covariance=np.diag(np.square(self.flow_std)),
+                n_features=80,
+                n_inliers=70,
+            )
+            out.append(SensedMeasurement(flow, rng.uniform(*self.flow_delay)))
+        return out
+
+    def _fix(self, truth: GroundTruth, rng: np.random.Generator) -> LandmarkFix:
+        height = float(truth.position[2])
+        std = np.array(
+            [
+                self.fix_std_per_m * height,
+                self.fix_std_per_m * height,
+                self.fix_z_std_per_m2 * height**2,
+                self.fix_yaw_std,
+            ]
+        )
+        yaw = math.atan2(truth.rotation[1, 0], truth.rotation[0, 0])
+        return LandmarkFix(
+            t=truth.t,
+            position=truth.position + rng.normal(0.0, std[:3]),
+            yaw=yaw + rng.normal(0.0, std[3]),
+            covariance=np.diag(std**2),
+            strategy="apriltag",
+        )
+
+
+# ------------------------------------------------------------------ one run
+@dataclass(frozen=True)
+class RunStats:
+    """Errors of the real-time estimate against the truth, sampled at 50 Hz."""
+
+    errors: FloatArray  # (N, 3), m
+    sigmas: FloatArray  # (N, 3), m
+    nees: FloatArray  # (N,), position NEES (3 dof)
+    visible: FloatArray  # (N,), bool: tag in view
+    predict_us: FloatArray  # per-IMU-sample filter time, µs
+    records: list[tuple[SensedMeasurement, MeasurementRecord]]
+
+    @property
+    def rms(self) -> FloatArray:
+        return np.sqrt(np.mean(self.errors**2, axis=0))
+
+    @property
+    def rms_total(self) -> float:
+        return float(np.sqrt(np.mean(np.sum(self.errors**2, axis=1))))
+
+
+def run_filter(
+    config: EkfConfig,
+    truth: Sequence[GroundTruth],
+    imu: Sequence[tuple[ImuSample, Attitude]],
+    measurements: Sequence[SensedMeasurement],
+    visible: Sequence[bool],
+) -> RunStats:
+    """Feed IMU samples and measurements to a filter in arrival order; collect its errors.
+
+    ``visible[i]``: whether the tag is in view at IMU sample i·EVALUATE_EVERY.
+    """
+    ekf = Ekf(config)
+    arrivals = sorted(measurements, key=lambda m: m.message.t + m.delay)
+    next_arrival = 0
+    errors, sigmas, nees, in_view, predict_us = [], [], [], [], []
+    records: list[tuple[SensedMeasurement, MeasurementRecord]] = []
+    for k, ((sample, attitude), state) in enumerate(zip(imu, truth, strict=True)):
+        start = time.perf_counter_ns()
+        ekf.predict(sample, attitude)
+        predict_us.append((time.perf_counter_ns() - start) / 1e3)
+        while (
+            next_arrival < len(arrivals)
+            and arrivals[next_arrival].message.t + arrivals[next_arrival].delay <= sample.t
+        ):
+            sensed = arrivals[next_arrival]
+            records.append((sensed, ekf.update(sensed.message)))
+            next_arrival += 1
+        if k % EVALUATE_EVERY or not ekf.initialised:
+            continue
+        estimate = ekf.estimate()
+        error = estimate.position - state.position
+        covariance = estimate.covariance[:3, :3]
+        errors.append(error)
+        sigmas.append(np.sqrt(np.diag(covariance)))
+        nees.append(float(error @ np.linalg.solve(covariance, error)))
+        in_view.append(visible[k // EVALUATE_EVERY])
+    return RunStats(
+        np.array(errors), np.array(sigmas), np.array(nees), np.array(in_view, dtype=bool),
+        np.array(predict_us), records,
+    )  # fmt: skip
+
+
+def with_fix_latency(
+    measurements: Sequence[SensedMeasurement],
+    latency: float,
+    jitter: float,
+    rng: np.random.Generator,
+) -> list[SensedMeasurement]:
+    """The same measurements with the landmark fixes' delay set to latency ± jitter (s)."""
+    return [
+        replace(m, delay=max(0.0, latency + rng.uniform(-jitter, jitter)))
+        if isinstance(m.message, LandmarkFix)
+        else m
+        for m in measurements
+    ]
+
+
+def with_false_fixes(
+    measurements: Sequence[SensedMeasurement], fraction: float, rng: np.random.Generator
+) -> tuple[list[SensedMeasurement], set[int]]:
+    """Replace a fraction of the fixes by fixes 0.5–2 m away; returns them and their indices."""
+    out, false = [], set()
+    for index, sensed in enumerate(measurements):
+        message = sensed.message
+        if isinstance(message, LandmarkFix) and rng.random() < fraction:
+            direction = rng.normal(size=3)
+            offset = rng.uniform(0.5, 2.0) * direction / np.linalg.norm(direction)
+            message = replace(
+                message, position=message.position + offset, yaw=rng.uniform(-math.pi, math.pi)
+            )
+            false.add(index)
+        out.append(replace(sensed, message=message))
+    return out, false
+
+
+# ------------------------------------------------------------------ the suite
+def bench_ekf_config() -> EkfConfig:
+    """The filter as tuned for the simulator's IMU (noise density plus attitude error)."""
+    return EkfConfig(accel_noise_density=0.03, accel_bias_random_walk=4e-4)
+
+
+def bench_imu_config() -> ImuConfig:
+    """The simulator's IMU with propeller vibration and a bias to learn."""
+    return ImuConfig(
+        rate_hz=IMU_RATE_HZ,
+        accel_noise_density=0.01,
+        accel_initial_bias=(0.06, -0.04, 0.08),
+        attitude_bias=(0.0, 0.0, 0.02),
+    )
+
+
+def simulate_imu(
+    trajectory: SquareLapTrajectory, rng: np.random.Generator
+) -> tuple[list[GroundTruth], list[tuple[ImuSample, Attitude]]]:
+    """Truth at every IMU sample and the simulated IMU's readings and attitude there."""
+    imu = Imu(bench_imu_config(), rng)
+    truth, readings = [], []
+    for k in range(int(trajectory.duration * IMU_RATE_HZ) + 1):
+        t = k / IMU_RATE_HZ
+        state = trajectory.ground_truth(t)
+        force = state.rotation.T @ (state.acceleration + np.array([0.0, 0.0, GRAVITY]))
+        truth.append(state)
+        readings.append((imu.sample(state, force, t), imu.attitude(state, t)))
+    return truth, readings
+
+
+def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
+    """The §6.2.1.3 run and its variants; ``full`` averages over five seeds."""
+    seeds = list(range(seed, seed + (5 if full else 1)))
+    per_seed = []
+    for done, one_seed in enumerate(seeds):
+        per_seed.append(run_variants(one_seed, SyntheticSensors(), SquareLapTrajectory()))
+        if progress is not None:
+            progress(done + 1, len(seeds))
+    metrics = {name: float(np.mean([m[name] for m in per_seed])) for name in per_seed[0]}
+    metrics["out_of_view.max_error_m"] = max(m["out_of_view.max_error_m"] for m in per_seed)
+    return BenchResult(
+        suite="ekf",
+        seed=seed,
+        metrics=metrics,
+        reference={"rms_x_m": 0.03, "rms_y_m": 0.001, "rms_z_m": 0.02},
+        goals={
+            "rms_x_m": 0.03,
+            "rms_y_m": 0.03,
+            "rms_z_m": 0.03,
+            "inside_3sigma": 0.95,
+            "false_fixes.rms_ratio": 1.10,
+            "false_fixes.rejected_fraction": 1.0,
+            "latency_150ms.rms_ratio": 1.10,
+            "update_us_median": 50.0,
+        },
+        goal_kinds={"inside_3sigma": "min", "false_fixes.rejected_fraction": "min"},
+        notes={
+            "mode": "synthetic sensors: landmark fixes and v/d flow from truth + noise "
+            "(not yet the perception modules on rendered frames); IMU and attitude from "
+            "quadland.sim.imu",
+            "run": "square of side 2 m around the tag at 1 m height, 0.3 m/s, 90° of yaw per "
+            "side; tag 0.08 m seen by the V-REP 512 px camera only near the origin",
+            "statistics": "errors of the real-time estimate at 50 Hz after initialisation; "
+            "inside_3sigma: all three axes within 3σ; nees_mean: position NEES (3 dof, "
+            "ideal 3); rms ratios on the 3-D RMS with the same noise draws",
+            "seeds": ", ".join(str(s) for s in seeds),
+        },
+    )
+
+
+def run_variants(
+    seed: int, source: MeasurementSource, trajectory: SquareLapTrajectory
+) -> dict[str, float]:
+    """One seed: the base run and its latency and false-fix variants, as metrics."""
+    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
+    imu_rng, sensor_rng, latency_rng, false_rng = streams
+    truth, imu = simulate_imu(trajectory, imu_rng)
+    geometry = SyntheticSensors()
+    visible = [geometry.tag_visible(state) for state in truth[::EVALUATE_EVERY]]
+    measurements = source.measurements(truth, sensor_rng)
+    config = bench_ekf_config()
+    base = run_filter(config, truth, imu, measurements, visible)
+    zero_latency = run_filter(
+        config, truth, imu, with_fix_latency(measurements, 0.0, 0.0, latency_rng), visible
+    )
+    late = run_filter(
+        config, truth, imu, with_fix_latency(measurements, 0.15, 0.02, latency_rng), visible
+    )
+    corrupted, false_indices = with_false_fixes(measurements, 0.05, false_rng)
+    with_false = run_filter(config, truth, imu, corrupted, visible)
+    false_ids = {id(corrupted[i].message) for i in false_indices}
+    false_records = [r for sensed, r in with_false.records if id(sensed.message) in false_ids]
+    rejected = sum(record.status == "rejected" for record in false_records)
+    inside = np.all(np.abs(base.errors) <= 3.0 * base.sigmas, axis=1)
+    out_of_view = ~base.visible
+    rms = base.rms
+    return {
+        "rms_x_m": float(rms[0]),
+        "rms_y_m": float(rms[1]),
+        "rms_z_m": float(rms[2]),
+        "inside_3sigma": float(np.mean(inside)),
+        "nees_mean": float(np.mean(base.nees)),
+        "out_of_view.max_error_m": float(
+            np.max(np.linalg.norm(base.errors[out_of_view], axis=1)) if out_of_view.any() else 0.0
+        ),
+        "false_fixes.rms_ratio": with_false.rms_total / base.rms_total,
+        "false_fixes.rejected_fraction": rejected / max(len(false_records), 1),
+        "latency_150ms.rms_ratio": late.rms_total / zero_latency.rms_total,
+        "update_us_median": float(np.median(base.predict_us)),
+    }

@@ -1,0 +1,114 @@
+"""bench ekf: the lap trajectory's kinematics, the synthetic sensors, the variants, the metrics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadland.bench.ekf import (
+    SensedMeasurement,
+    SquareLapTrajectory,
+    SyntheticSensors,
+    run,
+    run_variants,
+    with_false_fixes,
+    with_fix_latency,
+)
+from quadland.geometry import matrix_to_euler
+from quadland.messages import FlowVelocity, LandmarkFix
+
+DESIGN_EKF_METRICS = {
+    "rms_x_m",
+    "rms_y_m",
+    "rms_z_m",
+    "inside_3sigma",
+    "nees_mean",
+    "false_fixes.rms_ratio",
+    "false_fixes.rejected_fraction",
+    "latency_150ms.rms_ratio",
+    "update_us_median",
+}
+
+
+def test_lap_is_a_square_around_the_origin_with_consistent_derivatives():
+    trajectory = SquareLapTrajectory()
+    ts = np.linspace(0.0, trajectory.duration, 4001)
+    positions = np.array([trajectory.pose(t)[0] for t in ts])
+    assert np.allclose(positions[0], [0, 0, 1]) and np.allclose(positions[-1], [0, 0, 1])
+    assert np.allclose(np.abs(positions[:, :2]).max(axis=0), 1.0)
+    np.testing.assert_allclose(positions[:, 2], 1.0)
+    for t in np.linspace(0.5, trajectory.duration - 0.5, 37):
+        truth = trajectory.ground_truth(t)
+        step = 1e-4
+        ahead, behind = trajectory.ground_truth(t + step), trajectory.ground_truth(t - step)
+        np.testing.assert_allclose(
+            truth.velocity, (ahead.position - behind.position) / (2 * step), atol=1e-5
+        )
+        np.testing.assert_allclose(
+            truth.acceleration, (ahead.velocity - behind.velocity) / (2 * step), atol=1e-4
+        )
+        assert np.linalg.norm(truth.velocity) <= trajectory.speed + 1e-9
+        # A quadrotor's thrust, hence its specific force, lies along z_B.
+        force = truth.rotation.T @ (truth.acceleration + np.array([0.0, 0.0, 9.81]))
+        np.testing.assert_allclose(force[:2], 0.0, atol=1e-12)
+    _, _, final_yaw = matrix_to_euler(trajectory.pose(trajectory.duration)[1])
+    assert final_yaw == pytest.approx(0.0, abs=1e-9)  # a full turn: 4 × 90°
+    _, _, mid_yaw = matrix_to_euler(trajectory.pose(trajectory.segments[3].start_time)[1])
+    assert mid_yaw == pytest.approx(3 * math.pi / 4)  # 45° + 90° after two sides
+
+
+def test_tag_is_in_view_over_the_origin_only():
+    sensors, trajectory = SyntheticSensors(), SquareLapTrajectory()
+    assert sensors.tag_visible(trajectory.ground_truth(1.0))
+    for corner_time in (segment.start_time for segment in trajectory.segments[2:6]):
+        assert not sensors.tag_visible(trajectory.ground_truth(corner_time))
+
+
+def test_synthetic_fixes_follow_the_truth_with_their_reported_noise():
+    sensors, trajectory = SyntheticSensors(), SquareLapTrajectory(hover_before=30.0)
+    truth = [trajectory.ground_truth(t) for t in np.arange(0.0, 20.0, 0.002)]
+    measurements = sensors.measurements(truth, np.random.default_rng(0))
+    fixes = [m.message for m in measurements if isinstance(m.message, LandmarkFix)]
+    flows = [m.message for m in measurements if isinstance(m.message, FlowVelocity)]
+    assert 0.9 * 190 < len(fixes) <= 200 and len(flows) == 600
+    normalised = np.array(
+        [(f.position - [0, 0, 1]) / np.sqrt(np.diag(f.covariance)[:3]) for f in fixes]
+    )
+    np.testing.assert_allclose(normalised.std(axis=0), 1.0, atol=0.15)
+    assert all(0.04 <= m.delay <= 0.12 for m in measurements if m.message in fixes)
+
+
+def test_variants_change_only_the_landmark_fixes():
+    fix = LandmarkFix(1.0, np.array([0.0, 0.0, 1.0]), 0.0, np.eye(4) * 1e-4, "apriltag")
+    flow = FlowVelocity(1.0, None, np.zeros(3), np.eye(3), 80, 70)
+    measurements = [SensedMeasurement(fix, 0.05)] * 200 + [SensedMeasurement(flow, 0.02)]
+    rng = np.random.default_rng(1)
+    late = with_fix_latency(measurements, 0.15, 0.02, rng)
+    assert all(0.13 <= m.delay <= 0.17 for m in late[:200]) and late[200].delay == 0.02
+    corrupted, false = with_false_fixes(measurements, 0.05, rng)
+    assert 3 <= len(false) <= 20 and 200 not in false
+    offsets = [np.linalg.norm(corrupted[i].message.position - fix.position) for i in false]
+    assert all(0.5 <= offset <= 2.0 for offset in offsets)
+
+
+@pytest.mark.slow
+def test_short_lap_meets_the_goals_and_reports_design_metrics():
+    trajectory = SquareLapTrajectory(half_side=0.6, ramp_time=1.0, hover_before=3.0)
+    metrics = run_variants(0, SyntheticSensors(), trajectory)
+    assert set(metrics) >= DESIGN_EKF_METRICS
+    assert max(metrics["rms_x_m"], metrics["rms_y_m"], metrics["rms_z_m"]) <= 0.03
+    assert metrics["inside_3sigma"] >= 0.9
+    assert metrics["false_fixes.rejected_fraction"] == 1.0
+    assert metrics["false_fixes.rms_ratio"] < 1.1
+    assert metrics["latency_150ms.rms_ratio"] < 1.1
+
+
+@pytest.mark.slow
+def test_suite_result_names_goals_and_mode():
+    result = run(seed=0)
+    assert set(result.metrics) >= DESIGN_EKF_METRICS
+    assert set(result.goals) <= set(result.metrics)
+    assert "synthetic sensors" in result.notes["mode"]
+    assert result.reference == {"rms_x_m": 0.03, "rms_y_m": 0.001, "rms_z_m": 0.02}
