@@ -25,6 +25,7 @@ from quadland.camera import CameraModel
 from quadland.geometry import FloatArray, matrix_to_euler
 from quadland.markers import APRILTAG_BLACK_CELLS, APRILTAG_FAMILY, APRILTAG_TOTAL_CELLS
 from quadland.messages import Attitude, LandmarkFix
+from quadland.vision.contours import refine_along_normals, sample_rays
 from quadland.vision.landmark import LandmarkDetection, check_frame
 from quadland.vision.landmark_pose import fix_covariance
 
@@ -32,6 +33,9 @@ from quadland.vision.landmark_pose import fix_covariance
 CORNER_OFFSET_PX = 0.5
 #: pupil corner index for each of IPPE_SQUARE's object points (−+, ++, +−, −−).
 _IPPE_ORDER = (1, 0, 3, 2)
+#: Edge points per side of the black square, and how far each is searched, px.
+_EDGE_SAMPLES = 16
+_EDGE_REACH_PX = 2.5
 STRATEGY = "apriltag"
 
 
@@ -71,6 +75,7 @@ class AprilTagDetector:
         self.black_side_m = size_m * APRILTAG_BLACK_CELLS / APRILTAG_TOTAL_CELLS
         self._object_points = tag_object_points(self.black_side_m)
         self._detector = shared_detector(quad_decimate, threads)
+        self._rays = camera.pixel_rays().astype(np.float32)
 
     def reset(self) -> None:
         """No track is kept; present for the common detector interface."""
@@ -97,6 +102,40 @@ class AprilTagDetector:
             elapsed,
         )
 
+    def _refined_corners(self, frame: NDArray[np.uint8], corners: FloatArray) -> FloatArray:
+        """Undistorted normalised corners (4, 2) from lines fitted to the black square's edges.
+
+        Points along each side are moved to the sub-pixel edge, undistorted
+        (where the sides are straight) and fitted with a line; adjacent lines
+        meet at the corners. This removes the library's bias from fitting
+        straight lines to the lens-curved edges, and averages the noise.
+        """
+        fractions = np.linspace(0.12, 0.88, _EDGE_SAMPLES)
+        lines = []
+        for k in range(4):
+            start, end = corners[k], corners[(k + 1) % 4]
+            side = end - start
+            length = float(np.linalg.norm(side))
+            if length < 4.0:
+                return np.full((4, 2), np.nan)
+            points = start + fractions[:, None] * side
+            normal = np.array([-side[1], side[0]]) / length
+            refined, _ = refine_along_normals(
+                frame, points, np.repeat(normal[None, :], len(points), axis=0), _EDGE_REACH_PX
+            )
+            normalized = sample_rays(self._rays, refined)
+            normalized = normalized[np.isfinite(normalized).all(axis=1)]
+            if len(normalized) < _EDGE_SAMPLES // 2:
+                return np.full((4, 2), np.nan)
+            center = normalized.mean(axis=0)
+            _, _, vt = np.linalg.svd(normalized - center)
+            lines.append(np.array([vt[1, 0], vt[1, 1], -vt[1] @ center]))  # a x + b y + c = 0
+        refined_corners = np.empty((4, 2))
+        for k in range(4):
+            point = np.cross(lines[k - 1], lines[k])
+            refined_corners[k] = point[:2] / point[2] if abs(point[2]) > 1e-12 else np.nan
+        return refined_corners
+
     def _detect(self, frame: NDArray[np.uint8], t: float) -> LandmarkDetection:
         tags = [d for d in self._detector.detect(frame) if d.tag_id == self.tag_id]
         if not tags:
@@ -105,7 +144,7 @@ class AprilTagDetector:
         corners = np.asarray(tag.corners, dtype=float) - CORNER_OFFSET_PX
         if not np.all(self.camera.valid_pixels(corners)):
             return LandmarkDetection(t, None, "tag corner beyond the lens' valid disc")
-        normalized = self.camera.undistort_points(corners)
+        normalized = self._refined_corners(frame, corners)
         if not np.all(np.isfinite(normalized)):
             return LandmarkDetection(t, None, "tag corner beyond the lens' valid disc")
         ok, rvec, tvec = cv2.solvePnP(

@@ -58,7 +58,13 @@ def refine_edges(
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if points.shape[0] < 2 * _TANGENT_SPAN + 1:
         return points, 1.0
-    normals = contour_normals(points)
+    return refine_along_normals(gray, points, contour_normals(points), reach_px)
+
+
+def refine_along_normals(
+    gray: NDArray[np.uint8], points: FloatArray, normals: FloatArray, reach_px: float
+) -> tuple[FloatArray, float]:
+    """:func:`refine_edges` with the edge normals (N, 2, unit) given."""
     offsets = np.arange(-reach_px, reach_px + 1e-9, _PROFILE_STEP_PX)
     samples = points[:, None, :] + offsets[None, :, None] * normals[:, None, :]
     map_x = samples[..., 0].astype(np.float32)

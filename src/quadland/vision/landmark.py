@@ -280,7 +280,7 @@ class LandmarkDetector:
         search, tracked = (10, 8) if self.uses_imu else (8, 7)
         self._search_score = self.config.search_score or search
         # Without de-rotation the pattern is checked through an unmodelled tilt.
-        self._min_correlation = self.config.min_correlation or (0.75 if self.uses_imu else 0.5)
+        self._min_correlation = self.config.min_correlation or (0.85 if self.uses_imu else 0.8)
         # A nested level's key dots must be resolved to tell the levels apart.
         self._min_area_px = max(
             self.config.min_contour_area_px,

@@ -1,0 +1,368 @@
+"""``quadland bench landmarks``: thesis Table 5 on the Table 4 trajectory, plus clutter.
+
+Each strategy flies the Table 4 "aggressive landing" trajectory (z = 1.2 ±
+1 m, roll = pitch = −20°·cos, a full yaw turn in 10 s) over its own marker
+(0.2 m, at the origin of {W} = {L}) on the procedural ground, seen by the
+default 720×480 distorted camera with sensor noise and a 10 ms exposure
+(motion blur from 4 poses over it). The IMU attitude fed to the strategies
+carries Gaussian noise (0.2° on roll and pitch, 1° on yaw). The same times,
+poses and noise serve every strategy, so the timing ratios come from one run.
+
+Per strategy ``s`` (modified_h, modified_h_imu, circle_imu, proposed_imu,
+apriltag): ``s.rms_x_cm`` … ``s.rms_yaw_deg`` over the frames with a fix;
+``s.ms_min/avg/max`` over all frames; ``s.detection_rate`` over the frames
+where the whole marker is in the lens' valid view; ``s.speedup_vs_apriltag``
+= AprilTag's average time over this strategy's; ``s.false_fixes_per_1000``
+over frames of a ground covered with marker-like clutter (letters, rings,
+squares, other AprilTags) and no landmark. OpenCV runs on one thread.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from quadland.bench import ProgressCallback
+from quadland.bench.result import BenchResult, GoalKind
+from quadland.camera import CameraModel, crazyflie_fx798t
+from quadland.geometry import FloatArray, camera_pose_in_world, euler_to_matrix, matrix_to_euler
+from quadland.geometry import wrap_angle as wrap
+from quadland.markers import marker_image
+from quadland.messages import Attitude
+from quadland.sim.render import RenderConfig, Renderer
+from quadland.sim.trajectories import Table4Trajectory
+from quadland.sim.world import GroundConfig, MarkerConfig, World, WorldConfig
+from quadland.vision.landmark import LandmarkConfig
+from quadland.vision.strategies import STRATEGIES, make_detector
+
+logger = logging.getLogger(__name__)
+
+SUITE = "landmarks"
+#: Table 5's rows, in its order.
+TABLE5_STRATEGIES = ("modified_h", "modified_h_imu", "circle_imu", "proposed_imu", "apriltag")
+MARKER_SIZE_M = 0.2
+EXPOSURE_S = 0.01
+BLUR_SAMPLES = 4
+ROLL_PITCH_NOISE_RAD = np.deg2rad(0.2)
+YAW_NOISE_RAD = np.deg2rad(1.0)
+CLUTTER_EXTENT_M = 6.0
+CLUTTER_TEXELS = 2400
+
+#: Thesis Table 5 (V-REP): RMS error (cm, deg) and processing time (ms).
+REFERENCE: dict[str, float] = {}
+for _name, _row in {
+    "modified_h": (36.5, 29.7, 17.0, 5.9, 0.5, 2.8, 10.6),
+    "modified_h_imu": (0.4, 0.2, 8.0, 5.3, 0.5, 2.5, 10.6),
+    "circle_imu": (0.7, 0.6, 3.0, None, 0.4, 1.4, 8.9),
+    "proposed_imu": (0.4, 0.4, 3.0, 4.8, 0.5, 1.5, 9.4),
+    "apriltag": (9.5, 11.3, 2.0, 1.6, 75.4, 87.0, 156.0),
+}.items():
+    for _key, _value in zip(
+        ("rms_x_cm", "rms_y_cm", "rms_z_cm", "rms_yaw_deg", "ms_min", "ms_avg", "ms_max"),
+        _row,
+        strict=True,
+    ):
+        if _value is not None:
+            REFERENCE[f"{_name}.{_key}"] = _value
+    if _name != "apriltag":
+        REFERENCE[f"{_name}.speedup_vs_apriltag"] = round(87.0 / _row[5], 1)
+
+#: Goals of issue 3.
+GOALS: dict[str, float] = {
+    "proposed_imu.rms_x_cm": 0.4,
+    "proposed_imu.rms_y_cm": 0.4,
+    "proposed_imu.rms_z_cm": 1.5,
+    "proposed_imu.rms_yaw_deg": 2.0,
+    "modified_h_imu.rms_x_cm": 0.4,
+    "modified_h_imu.rms_y_cm": 0.2,
+    "modified_h_imu.rms_z_cm": 8.0,
+    "modified_h_imu.rms_yaw_deg": 5.3,
+    "circle_imu.rms_x_cm": 0.7,
+    "circle_imu.rms_y_cm": 0.6,
+    "circle_imu.rms_z_cm": 3.0,
+    "apriltag.rms_x_cm": 2.0,
+    "apriltag.rms_y_cm": 2.0,
+    "apriltag.rms_z_cm": 2.0,
+    "apriltag.rms_yaw_deg": 1.6,
+    "proposed_imu.speedup_vs_apriltag": 5.0,
+    **{f"{s}.false_fixes_per_1000": 1.0 for s in TABLE5_STRATEGIES},
+    **{f"{s}.detection_rate": 0.99 for s in TABLE5_STRATEGIES},
+}
+GOAL_KINDS: dict[str, GoalKind] = {
+    name: ("min" if name.endswith(("detection_rate", "speedup_vs_apriltag")) else "max")
+    for name in GOALS
+}
+
+
+@dataclass(frozen=True)
+class _Frame:
+    t: float
+    position: FloatArray
+    attitude: tuple[float, float, float]
+    measured: Attitude
+    poses: list[tuple[FloatArray, FloatArray]]
+
+
+def _trajectory_frames(camera: CameraModel, count: int, rng: np.random.Generator) -> list[_Frame]:
+    """Evenly spread frames of the Table 4 trajectory with noisy IMU attitudes."""
+    trajectory = Table4Trajectory()
+    exposure = RenderConfig(exposure_s=EXPOSURE_S, blur_samples=BLUR_SAMPLES)
+    frames = []
+    for index in range(count):
+        t = trajectory.duration * (index + 0.5) / count
+        position, rotation = trajectory.pose(t)
+        roll, pitch, yaw = matrix_to_euler(rotation)
+        noise = rng.normal(0.0, 1.0, 3) * [
+            ROLL_PITCH_NOISE_RAD,
+            ROLL_PITCH_NOISE_RAD,
+            YAW_NOISE_RAD,
+        ]
+        measured = Attitude(t, roll + noise[0], pitch + noise[1], float(wrap(yaw + noise[2])))
+        poses = [_camera_pose(camera, *trajectory.pose(s)) for s in exposure.exposure_times(t)]
+        frames.append(_Frame(t, position, (roll, pitch, yaw), measured, poses))
+    return frames
+
+
+def _camera_pose(camera: CameraModel, position: FloatArray, rotation: FloatArray):
+    return camera_pose_in_world(
+        rotation, position, camera.rotation_body_camera, camera.translation_body_camera
+    )
+
+
+def marker_fully_in_view(
+    camera: CameraModel, rotation_wc: FloatArray, position_wc: FloatArray, size_m: float
+) -> bool:
+    """Whether the marker's whole outline (at the origin, flat) is inside the valid image."""
+    edge = np.linspace(-size_m / 2.0, size_m / 2.0, 9)
+    outline = np.concatenate(
+        [np.column_stack([edge, np.full(9, side)]) for side in (-size_m / 2.0, size_m / 2.0)]
+        + [np.column_stack([np.full(9, side), edge]) for side in (-size_m / 2.0, size_m / 2.0)]
+    )
+    points_w = np.column_stack([outline, np.zeros(len(outline))])
+    pixels = camera.project((points_w - position_wc) @ rotation_wc)
+    inside = (
+        np.isfinite(pixels).all(axis=1)
+        & (pixels[:, 0] >= 0)
+        & (pixels[:, 0] <= camera.width - 1)
+        & (pixels[:, 1] >= 0)
+        & (pixels[:, 1] <= camera.height - 1)
+    )
+    return bool(inside.all() and camera.valid_pixels(pixels).all())
+
+
+def clutter_texture(rng: np.random.Generator, texels: int = CLUTTER_TEXELS) -> NDArray[np.uint8]:
+    """A ground covered with marker-like clutter: letters, rings, squares and other tags.
+
+    Black on white paper patches over a mottled gray ground; AprilTags with ids
+    1–40 (the landmark is id 0), no landmark design itself.
+    """
+    noise = rng.normal(0.0, 1.0, (texels // 40, texels // 40)).astype(np.float32)
+    ground = cv2.resize(noise, (texels, texels), interpolation=cv2.INTER_CUBIC)
+    image = np.clip(140.0 + 30.0 * ground, 0, 255).astype(np.uint8)
+    fonts = (cv2.FONT_HERSHEY_SIMPLEX, cv2.FONT_HERSHEY_DUPLEX, cv2.FONT_HERSHEY_TRIPLEX)
+    letters = "HAOQPRBDCGKMNSUVWXYZ0123456789#@&%"
+    texel_m = CLUTTER_EXTENT_M / texels
+    count = int(texels**2 * texel_m**2 * 6)  # about 6 items per square metre
+    for _ in range(count):
+        size = int(rng.uniform(0.06, 0.3) / texel_m)
+        x, y = rng.integers(0, texels - size, 2)
+        patch = np.full((size, size), 235, dtype=np.uint8)
+        kind = rng.integers(0, 4)
+        center = (size // 2, size // 2)
+        if kind == 0:
+            scale = size / 40.0
+            text = str(rng.choice(list(letters)))
+            font = int(rng.choice(fonts))
+            thickness = max(1, int(scale * rng.uniform(2, 5)))
+            (w, h), _ = cv2.getTextSize(text, font, scale, thickness)
+            origin = ((size - w) // 2, (size + h) // 2)
+            cv2.putText(patch, text, origin, font, scale, 20, thickness, cv2.LINE_AA)
+        elif kind == 1:
+            radius = int(size * rng.uniform(0.3, 0.45))
+            width = max(1, int(radius * rng.uniform(0.15, 0.6)))
+            cv2.circle(patch, center, radius - width // 2, 20, width, cv2.LINE_AA)
+        elif kind == 2:
+            half = int(size * rng.uniform(0.2, 0.4))
+            cv2.rectangle(patch, (center[0] - half,) * 2, (center[0] + half,) * 2, 20, -1)
+            inner = int(half * rng.uniform(0.2, 0.7))
+            cv2.rectangle(patch, (center[0] - inner,) * 2, (center[0] + inner,) * 2, 235, -1)
+        else:
+            patch = marker_image(f"apriltag:{int(rng.integers(1, 41))}", size)
+            patch = (20 + patch.astype(np.float32) * (215.0 / 255.0)).astype(np.uint8)
+        angle = rng.uniform(0.0, 360.0)
+        rotation = cv2.getRotationMatrix2D((size / 2.0, size / 2.0), angle, 1.0)
+        patch = cv2.warpAffine(patch, rotation, (size, size), borderValue=235)
+        image[y : y + size, x : x + size] = patch
+    return image
+
+
+def _clutter_frames(
+    camera: CameraModel, count: int, rng: np.random.Generator
+) -> list[tuple[float, list, Attitude]]:
+    frames = []
+    half = CLUTTER_EXTENT_M / 2.0 - 1.0
+    for index in range(count):
+        height = rng.uniform(0.3, 2.5)
+        roll, pitch = rng.uniform(-0.35, 0.35, 2)
+        yaw = rng.uniform(-np.pi, np.pi)
+        position = np.array([*rng.uniform(-half, half, 2), height])
+        rotation = euler_to_matrix(roll, pitch, yaw)
+        t = 0.1 * index
+        frames.append(
+            (t, [_camera_pose(camera, position, rotation)], Attitude(t, roll, pitch, yaw))
+        )
+    return frames
+
+
+class _StrategyRun:
+    """One strategy over the trajectory: its marker's world, its detector, its errors."""
+
+    def __init__(
+        self, camera: CameraModel, ground: GroundConfig, strategy: str, seed: int, config
+    ) -> None:
+        design = STRATEGIES[strategy]
+        marker = MarkerConfig(design=design, size_m=MARKER_SIZE_M)
+        world = World(WorldConfig(ground=ground, markers=[marker]))
+        exposure = RenderConfig(exposure_s=EXPOSURE_S, blur_samples=BLUR_SAMPLES)
+        self.renderer = Renderer(camera, world, exposure, seed)
+        self.detector = make_detector(camera, design, MARKER_SIZE_M, strategy, config)
+        self.errors: list[FloatArray] = []
+        self.yaw_errors: list[float] = []
+        self.times: list[float] = []
+        self.in_view = 0
+        self.detected_in_view = 0
+
+    def step(self, frame: _Frame, visible: bool) -> None:
+        image = self.renderer.render(frame.poses, frame.t)
+        detection = self.detector.process(image, frame.t, frame.measured)
+        self.times.append(detection.processing_ms)
+        self.in_view += visible
+        if detection.fix is not None:
+            self.detected_in_view += visible
+            self.errors.append(detection.fix.position - frame.position)
+            if detection.fix.yaw is not None:
+                self.yaw_errors.append(float(wrap(detection.fix.yaw - frame.attitude[2])))
+
+    def metrics(self, strategy: str) -> dict[str, float]:
+        errors = np.array(self.errors) if self.errors else np.full((1, 3), np.nan)
+        metrics = {
+            f"{strategy}.rms_{name}_cm": 100.0 * _rms(list(errors[:, axis]))
+            for axis, name in enumerate("xyz")
+        }
+        if self.yaw_errors:
+            metrics[f"{strategy}.rms_yaw_deg"] = float(np.rad2deg(_rms(self.yaw_errors)))
+        metrics[f"{strategy}.ms_min"] = float(np.min(self.times))
+        metrics[f"{strategy}.ms_avg"] = float(np.mean(self.times))
+        metrics[f"{strategy}.ms_max"] = float(np.max(self.times))
+        rate = self.detected_in_view / self.in_view if self.in_view else 0.0
+        metrics[f"{strategy}.detection_rate"] = rate
+        metrics[f"{strategy}.frames_with_fix"] = float(len(self.errors))
+        metrics[f"{strategy}.frames_in_view"] = float(self.in_view)
+        return metrics
+
+
+def _rms(values: list[float]) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if values else float("nan")
+
+
+def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
+    """Run the suite; the default takes well under a minute, ``full`` more frames."""
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        return _run(seed, full, progress)
+    finally:
+        cv2.setNumThreads(threads)
+
+
+def _run(
+    seed: int,
+    full: bool,
+    progress: ProgressCallback | None,
+    trajectory_count: int | None = None,
+    clutter_count: int | None = None,
+) -> BenchResult:
+    camera = crazyflie_fx798t()
+    rng = np.random.default_rng(seed)
+    trajectory_count = trajectory_count or (300 if full else 100)
+    clutter_count = clutter_count or (3000 if full else 200)
+    frames = _trajectory_frames(camera, trajectory_count, rng)
+    total = len(TABLE5_STRATEGIES) * (trajectory_count + clutter_count) + clutter_count
+    done = 0
+    metrics: dict[str, float] = {}
+    ground = GroundConfig(seed=seed)
+    config = LandmarkConfig(tilt_sigma_rad=float(ROLL_PITCH_NOISE_RAD))
+    runs = {s: _StrategyRun(camera, ground, s, seed, config) for s in TABLE5_STRATEGIES}
+    for frame in frames:
+        middle = frame.poses[len(frame.poses) // 2]
+        visible = marker_fully_in_view(camera, *middle, MARKER_SIZE_M)
+        # Strategies take turns on each frame time, so a busy machine slows all alike.
+        for run in runs.values():
+            run.step(frame, visible)
+            done += 1
+        if progress:
+            progress(done, total)
+    for strategy, run in runs.items():
+        metrics.update(run.metrics(strategy))
+    for strategy in TABLE5_STRATEGIES:
+        if strategy != "apriltag":
+            metrics[f"{strategy}.speedup_vs_apriltag"] = (
+                metrics["apriltag.ms_avg"] / metrics[f"{strategy}.ms_avg"]
+            )
+    done = _false_fixes(camera, seed, clutter_count, rng, metrics, config, progress, done, total)
+    notes = {
+        "trajectory": f"Table 4, {trajectory_count} frames over 10 s, marker {MARKER_SIZE_M} m",
+        "camera": f"{camera.name} {camera.width}x{camera.height}, noise, {EXPOSURE_S * 1e3:.0f} ms "
+        f"exposure ({BLUR_SAMPLES} poses)",
+        "imu_noise": "roll/pitch 0.2 deg, yaw 1 deg (1 sigma)",
+        "speedup": "same times and poses for every strategy, each over its own marker; "
+        "OpenCV on one thread",
+        "clutter": f"{clutter_count} frames, heights 0.3-2.5 m, tilts to 20 deg",
+    }
+    return BenchResult(SUITE, seed, metrics, REFERENCE, GOALS, GOAL_KINDS, notes)
+
+
+def _false_fixes(
+    camera: CameraModel,
+    seed: int,
+    count: int,
+    rng: np.random.Generator,
+    metrics: dict[str, float],
+    config: LandmarkConfig,
+    progress: ProgressCallback | None,
+    done: int,
+    total: int,
+) -> int:
+    """False fixes per 1000 clutter frames, each strategy on the very same frames."""
+    with tempfile.TemporaryDirectory() as directory:
+        path = Path(directory) / "clutter.png"
+        cv2.imwrite(str(path), clutter_texture(rng))
+        world = World(
+            WorldConfig(ground=GroundConfig(texture=str(path), extent_m=CLUTTER_EXTENT_M))
+        )
+    renderer = Renderer(
+        camera, world, RenderConfig(exposure_s=EXPOSURE_S, blur_samples=1), seed + 1
+    )
+    detectors = {
+        s: make_detector(camera, STRATEGIES[s], MARKER_SIZE_M, s, config) for s in TABLE5_STRATEGIES
+    }
+    false_fixes = dict.fromkeys(TABLE5_STRATEGIES, 0)
+    for t, poses, attitude in _clutter_frames(camera, count, rng):
+        image = renderer.render(poses, t)
+        done += 1
+        for strategy, detector in detectors.items():
+            detector.reset()  # every clutter frame is a fresh search
+            if detector.process(image, t, attitude).fix is not None:
+                false_fixes[strategy] += 1
+            done += 1
+        if progress:
+            progress(done, total)
+    for strategy, fixes in false_fixes.items():
+        metrics[f"{strategy}.false_fixes_per_1000"] = 1000.0 * fixes / count
+    return done
