@@ -18,6 +18,25 @@ from quadland.markers import marker_image
 from quadland.messages import Attitude
 
 
+_RAYS: dict[tuple, NDArray[np.float64]] = {}
+
+
+def _rays(camera: CameraModel) -> NDArray[np.float64]:
+    """The camera's ray table, computed once per intrinsics."""
+    key = (
+        camera.width,
+        camera.height,
+        camera.fx,
+        camera.fy,
+        camera.cx,
+        camera.cy,
+        camera.distortion,
+    )
+    if key not in _RAYS:
+        _RAYS[key] = camera.pixel_rays()
+    return _RAYS[key]
+
+
 def ground_texture(rng: np.random.Generator, side: int = 512) -> NDArray[np.uint8]:
     """A smooth random mid-gray texture (blurred noise), values about 90–200."""
     noise = rng.normal(0.0, 1.0, (side // 8, side // 8)).astype(np.float32)
@@ -27,7 +46,7 @@ def ground_texture(rng: np.random.Generator, side: int = 512) -> NDArray[np.uint
 
 def render_view(
     camera: CameraModel,
-    design: str,
+    design: str | None,
     size_m: float,
     position: NDArray[np.float64],
     attitude: tuple[float, float, float],
@@ -35,13 +54,17 @@ def render_view(
     noise_std: float = 0.0,
     marker_yaw: float = 0.0,
     ground_extent_m: float = 6.0,
+    ground: NDArray[np.uint8] | None = None,
 ) -> NDArray[np.uint8]:
-    """The camera's image with the body at ``position`` (m, {L}) and (roll, pitch, yaw) rad."""
+    """The camera's image with the body at ``position`` (m, {L}) and (roll, pitch, yaw) rad.
+
+    ``design`` None draws no marker; ``ground`` replaces the random ground texture.
+    """
     rotation_wb = euler_to_matrix(*attitude)
     rotation_wc, center = camera_pose_in_world(
         rotation_wb, position, camera.rotation_body_camera, camera.translation_body_camera
     )
-    rays = camera.pixel_rays()
+    rays = _rays(camera)
     valid = np.isfinite(rays[..., 0])
     directions = np.concatenate([np.nan_to_num(rays), np.ones((*rays.shape[:2], 1))], axis=2)
     world = directions @ rotation_wc.T
@@ -54,15 +77,15 @@ def render_view(
     local_y = -sin_m * points[..., 0] + cos_m * points[..., 1]
     footprint = max(center[2], 0.05) / camera.fx
     texels = int(np.clip(size_m / footprint * 1.5, 64, 4096))
-    marker = marker_image(design, texels).astype(np.float32)
+    marker = marker_image(design or "circle", texels).astype(np.float32)
     map_x = ((local_x / size_m + 0.5) * texels - 0.5).astype(np.float32)
     map_y = ((0.5 - local_y / size_m) * texels - 0.5).astype(np.float32)
     texture_rng = rng if rng is not None else np.random.default_rng(0)
-    ground = ground_texture(texture_rng).astype(np.float32)
+    ground = (ground if ground is not None else ground_texture(texture_rng)).astype(np.float32)
     ground_x = ((points[..., 0] / ground_extent_m + 0.5) * ground.shape[1]).astype(np.float32)
     ground_y = ((0.5 - points[..., 1] / ground_extent_m) * ground.shape[0]).astype(np.float32)
     image = cv2.remap(ground, ground_x, ground_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    inside = (np.abs(local_x) < size_m / 2) & (np.abs(local_y) < size_m / 2)
+    inside = (np.abs(local_x) < size_m / 2) & (np.abs(local_y) < size_m / 2) & (design is not None)
     on_marker = cv2.remap(marker, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     # Print contrast: white paper 230, black ink 25.
     image = np.where(inside & hit, 25.0 + on_marker * (205.0 / 255.0), image)

@@ -170,7 +170,7 @@ def clutter_texture(rng: np.random.Generator, texels: int = CLUTTER_TEXELS) -> N
     texel_m = CLUTTER_EXTENT_M / texels
     count = int(texels**2 * texel_m**2 * 6)  # about 6 items per square metre
     for _ in range(count):
-        size = int(rng.uniform(0.06, 0.3) / texel_m)
+        size = max(12, int(rng.uniform(0.06, 0.3) / texel_m))
         x, y = rng.integers(0, texels - size, 2)
         patch = np.full((size, size), 235, dtype=np.uint8)
         kind = rng.integers(0, 4)
