@@ -418,3 +418,27 @@ def test_tilted_checker_matches_a_supersampled_reference(
     ).astype(np.float32)
     local_error = cv2.blur(image - reference, (16, 16))[8:-8, 8:-8]
     assert np.abs(local_error).max() < 5.0  # one mipmap level for the whole view: 12
+
+
+def test_ground_hidden_under_a_marker_is_skipped_without_changing_the_image(
+    files: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    world = World(
+        WorldConfig.model_validate(
+            {"ground": {"extent_m": 3.0}, "markers": [{"image": files["marker"], "size_m": 0.5}]}
+        )
+    )
+    camera = crazyflie_fx798t()
+    renderer = Renderer(camera, world, NOISELESS)
+    pose = camera_pose(0.25, 0.1, -0.05, 0.4, np.zeros(3), (0.05, 0.0))
+    ground_view = renderer._view(renderer._ground, np.eye(3), np.zeros(3), pose)
+    marker_view = renderer._view(renderer._markers[0], *world.marker_pose(0, 0.0), pose)
+    assert ground_view is not None and marker_view is not None
+    hidden = renderer._tiles_covered_by([marker_view])
+    assert 0 < len(hidden) < len(renderer._tiles)
+    # Fill the work buffer differently before each render: a hole would show it.
+    renderer._geometry[:] = 255
+    with_skipping = renderer.render_ideal([pose], 0.0)
+    monkeypatch.setattr(renderer, "_tiles_covered_by", lambda layers: set())
+    renderer._geometry[:] = 0
+    assert np.array_equal(renderer.render_ideal([pose], 0.0), with_skipping)

@@ -55,7 +55,7 @@ CameraPose = tuple[ArrayLike, ArrayLike]
 
 #: The ground is drawn in tiles (rows × columns of the frame), each with its own mipmap
 #: level and clipped to the lens' valid disc; a row's neighbours of equal level merge.
-_TILE_ROWS, _TILE_COLS = 6, 4
+_TILE_ROWS, _TILE_COLS = 4, 3
 #: Sample pixels per side of the grid that picks a tile's, or a bounded plane's, level.
 _TILE_SAMPLES = 3
 _LEVEL_GRID = 9
@@ -149,6 +149,16 @@ class _RaySamples:
         )
 
 
+@dataclass(frozen=True)
+class _PlaneView:
+    """A plane as the camera sees it in one pose: its homographies between plane
+    coordinates (x, y, 1) in m and normalised camera rays (x, y, 1)."""
+
+    surface: _Surface
+    ray_from_plane: FloatArray
+    plane_from_ray: FloatArray
+
+
 class Renderer:
     """Renders frames of one camera in one world.
 
@@ -179,6 +189,9 @@ class Renderer:
         self._tiles = _tiles_covering(valid)
         self._tile_samples = _RaySamples.concatenate(
             [self._grid_samples(box, _TILE_SAMPLES) for box in self._tiles.values()]
+        )
+        self._tile_outlines = np.stack(
+            [_box_outline_rays(camera, box) for box in self._tiles.values()]
         )
         self._ground = _Surface.of(world.ground, bounded=False)
         self._markers = tuple(_Surface.of(marker.texture, bounded=True) for marker in world.markers)
@@ -249,47 +262,81 @@ class Renderer:
 
     def _render_pose(self, rotation_wc: FloatArray, position_wc: FloatArray, t: float) -> Image:
         image = self._geometry
-        self._draw(image, self._ground, np.eye(3), np.zeros(3), rotation_wc, position_wc)
-        on_platform = []
-        for index, surface in enumerate(self._markers):
-            if self.world.markers[index].config.on == "platform":
-                on_platform.append((index, surface))
-            else:
-                self._draw(
-                    image, surface, *self.world.marker_pose(index, t), rotation_wc, position_wc
-                )
+        camera_pose = (rotation_wc, position_wc)
+        ground = self._view(self._ground, np.eye(3), np.zeros(3), camera_pose)
+        layers = [
+            self._view(surface, *self.world.marker_pose(index, t), camera_pose)
+            for index, surface in enumerate(self._markers)
+            if self.world.markers[index].config.on == "ground"
+        ]
         if self._platform is not None:
             center, yaw = self.world.platform_pose(t)
-            self._draw(image, self._platform, yaw_matrix(yaw), center, rotation_wc, position_wc)
-            for index, surface in on_platform:
-                self._draw(
-                    image, surface, *self.world.marker_pose(index, t), rotation_wc, position_wc
-                )
+            layers.append(self._view(self._platform, yaw_matrix(yaw), center, camera_pose))
+            layers += [
+                self._view(surface, *self.world.marker_pose(index, t), camera_pose)
+                for index, surface in enumerate(self._markers)
+                if self.world.markers[index].config.on == "platform"
+            ]
+        visible = [layer for layer in layers if layer is not None]
+        if ground is not None:
+            self._draw(image, ground, hidden_tiles=self._tiles_covered_by(visible))
+        for layer in visible:
+            self._draw(image, layer)
         return image
 
-    def _draw(
+    def _view(
         self,
-        image: Image,
         surface: _Surface,
         rotation_ws: FloatArray,
         position_ws: FloatArray,
-        rotation_wc: FloatArray,
-        position_wc: FloatArray,
-    ) -> None:
-        """Draw a horizontal textured plane (frame {S} at R_WS, p_WS) into ``image``, in place."""
+        camera_pose: tuple[FloatArray, FloatArray],
+    ) -> _PlaneView | None:
+        """How the camera at (R_WC, p_WC) sees a horizontal plane with frame {S} at
+        (R_WS, p_WS); None from at or below the plane (it would see its underside)."""
+        rotation_wc, position_wc = camera_pose
         if position_wc[2] - position_ws[2] < _MIN_PLANE_DISTANCE_M:
-            return  # the camera is at or below the plane: it sees its underside
+            return None
         # Plane point (x, y, 1) → camera point X_C = [r1 r2 t] (x, y, 1); X_C / Z_C is the ray
         # (r1, r2: the plane's axes in {C}; t: its origin in {C}).
         ray_from_plane = rotation_wc.T @ rotation_ws
         ray_from_plane[:, 2] = rotation_wc.T @ (position_ws - position_wc)
-        texel_from_ray = surface.texel_from_plane @ np.linalg.inv(ray_from_plane)
+        plane_from_ray = np.linalg.inv(ray_from_plane)
+        return _PlaneView(surface, ray_from_plane, plane_from_ray)
+
+    def _tiles_covered_by(self, layers: Sequence[_PlaneView]) -> set[tuple[int, int]]:
+        """Ground tiles whose valid pixels all see one of these (opaque) bounded planes.
+
+        A tile is covered when its outline's rays (clipped to the lens' valid disc) all
+        meet the plane in front of the camera at least two texels inside its edges: the
+        plane's image is convex, so then the whole tile is.
+        """
+        covered: set[tuple[int, int]] = set()
+        for layer in layers:
+            mapped = self._tile_outlines @ layer.plane_from_ray.T
+            w = mapped[..., 2]
+            half = 0.5 * np.array([layer.surface.texture.width_m, layer.surface.texture.height_m])
+            inner = half - 2.0 * np.array(layer.surface.texture.metres_per_pixel)
+            inside = (w > 0) & np.all(
+                np.abs(mapped[..., :2]) <= inner * np.maximum(w, 0.0)[..., None], axis=-1
+            )
+            covered.update(
+                key for key, all_in in zip(self._tiles, inside.all(axis=1), strict=True) if all_in
+            )
+        return covered
+
+    def _draw(
+        self, image: Image, view: _PlaneView, hidden_tiles: set[tuple[int, int]] | None = None
+    ) -> None:
+        """Draw a plane into ``image``, in place; the ground skips ``hidden_tiles``."""
+        surface = view.surface
+        texel_from_ray = surface.texel_from_plane @ view.plane_from_ray
         # Third row · (x, y, 1) = 1 / Z_C: positive where the ray meets the plane in front.
         all_in_front = bool(
             np.all(self._ray_hull @ texel_from_ray[2, :2] + texel_from_ray[2, 2] > 0)
         )
         border = cv2.BORDER_TRANSPARENT if surface.bounded else cv2.BORDER_REFLECT_101
-        for box, level in self._boxes_and_levels(surface, ray_from_plane, texel_from_ray):
+        boxes = self._boxes_and_levels(view, texel_from_ray, hidden_tiles or set())
+        for box, level in boxes:
             top, bottom, left, right = box
             rays = self._rays[top:bottom, left:right]
             texel_from_ray_at_level = texel_from_ray.copy()
@@ -307,15 +354,16 @@ class Renderer:
                 target[behind] = self.config.sky_gray
 
     def _boxes_and_levels(
-        self, surface: _Surface, ray_from_plane: FloatArray, texel_from_ray: FloatArray
+        self, view: _PlaneView, texel_from_ray: FloatArray, hidden_tiles: set[tuple[int, int]]
     ) -> list[tuple[tuple[int, int, int, int], int]]:
         """The image boxes to draw a plane in, each with its mipmap level.
 
         A bounded plane: its image's bounding box (none if out of view). The ground: the
-        tiles, neighbours in a row with the same level merged into one box.
+        tiles but the hidden ones, neighbours in a row with the same level merged.
         """
+        surface = view.surface
         if surface.bounded:
-            box = self._image_box(surface, ray_from_plane)
+            box = self._image_box(surface, view.ray_from_plane)
             if box is None:
                 return []
             samples = self._grid_samples(box, _LEVEL_GRID)
@@ -324,9 +372,12 @@ class Renderer:
         levels = self._mipmap_levels(surface, texel_from_ray, self._tile_samples, len(self._tiles))
         merged: list[tuple[tuple[int, int, int, int], int]] = []
         previous_row = -1
-        for ((row, _), (top, bottom, left, right)), level in zip(
+        for ((row, column), (top, bottom, left, right)), level in zip(
             self._tiles.items(), levels, strict=True
         ):
+            if (row, column) in hidden_tiles:
+                previous_row = -1  # no merging across a hidden tile
+                continue
             if merged and row == previous_row and merged[-1][1] == level:
                 (last_top, last_bottom, last_left, _), _ = merged[-1]
                 box = (min(top, last_top), max(bottom, last_bottom), last_left, right)
@@ -370,31 +421,29 @@ class Renderer:
         """Per group of sample pixels, the pyramid level whose texels match their footprint.
 
         Footprint of a pixel: level-0 texels along the longer of its two sides mapped onto
-        the texture (as GPUs pick mipmaps: a tilted view blurs rather than aliases). A
-        group's level is the rounded mean of log2 footprint over its samples that see the
-        plane (a group without any takes the mean of all). ``samples``: group-major.
+        the plane's texture coordinates (as GPUs pick mipmaps: a tilted view blurs rather
+        than aliases). A group's level is the rounded mean of log2 footprint over its
+        samples that see the plane (a group without any takes the mean of all).
+        ``samples``: group-major, the same number per group.
         """
         mapped = samples.rays @ texel_from_ray.T
-        w = mapped[:, 2]
-        keep = (w > 0) & samples.usable
-        safe_w = np.where(keep, w, 1.0)
-        texels = mapped[:, :2] / safe_w[:, None]
-        if surface.bounded:
-            rows_px, cols_px = surface.texture.image.shape
-            keep &= np.all((texels >= -0.5) & (texels <= (cols_px - 0.5, rows_px - 0.5)), axis=1)
+        keep = (mapped[:, 2] > 0) & samples.usable
         if not np.any(keep):
             return [0] * groups
-        # ∂texel/∂ray of a homography M at texel t: (M[:2, :2] − t ⊗ M[2, :2]) / w.
-        jacobian = texel_from_ray[None, :2, :2] - texels[:, :, None] * texel_from_ray[2, :2]
-        jacobian /= safe_w[:, None, None]
-        along_u = np.einsum("nij,nj->ni", jacobian, samples.step_u)
-        along_v = np.einsum("nij,nj->ni", jacobian, samples.step_v)
-        squared = np.maximum((along_u**2).sum(axis=1), (along_v**2).sum(axis=1))
-        log2_footprint = 0.5 * np.log2(np.where(keep, squared, 1.0))
-        log2_footprint = np.where(keep, log2_footprint, 0.0).reshape(groups, -1)
+        w = np.where(keep, mapped[:, 2], 1.0)
+        texels = mapped[:, :2] / w[:, None]
+
+        # ∂texel/∂ray of a homography M at texel t is (M[:2, :2] − t ⊗ M[2, :2]) / w.
+        def squared_texel_step(ray_step: FloatArray) -> FloatArray:
+            along = ray_step @ texel_from_ray[:2, :2].T
+            along -= texels * (ray_step @ texel_from_ray[2, :2])[:, None]
+            return (along**2).sum(axis=1)
+
+        squared = np.maximum(squared_texel_step(samples.step_u), squared_texel_step(samples.step_v))
+        log2_footprint = np.where(keep, 0.5 * np.log2(np.where(keep, squared, 1.0) / w**2), 0.0)
+        sums = log2_footprint.reshape(groups, -1).sum(axis=1)
         counts = keep.reshape(groups, -1).sum(axis=1)
-        overall = log2_footprint.sum() / counts.sum()
-        mean = np.where(counts > 0, log2_footprint.sum(axis=1) / np.maximum(counts, 1), overall)
+        mean = np.where(counts > 0, sums / np.maximum(counts, 1), sums.sum() / counts.sum())
         levels = np.clip(np.round(mean), 0, len(surface.texture.pyramid) - 1)
         return [int(level) for level in levels]
 
@@ -472,6 +521,27 @@ def _ray_steps_per_pixel(
     along_v = np.diff(rays, axis=0, append=rays[-1:] * 2 - rays[-2:-1])
     usable = valid & np.roll(valid, -1, axis=1) & np.roll(valid, -1, axis=0)
     return np.stack([along_u, along_v], axis=2), usable
+
+
+def _box_outline_rays(camera: CameraModel, box: tuple[int, int, int, int]) -> FloatArray:
+    """Homogeneous rays (n, 3) of pixels along a box's edges, those beyond the lens' valid
+    disc pulled radially onto its edge: the outline of the box's valid part."""
+    top, bottom, left, right = box
+    steps = np.linspace(0.0, 1.0, _EDGE_SAMPLES, endpoint=False)
+    corners = np.array(
+        [[left, top], [right - 1, top], [right - 1, bottom - 1], [left, bottom - 1]], float
+    )
+    pixels = np.concatenate(
+        [corners[i] + steps[:, None] * (corners[(i + 1) % 4] - corners[i]) for i in range(4)]
+    )
+    _, fold_distorted = camera.fold_radius
+    if np.isfinite(fold_distorted):
+        offset = (pixels - (camera.cx, camera.cy)) / (camera.fx, camera.fy)
+        radius = np.hypot(offset[:, 0], offset[:, 1])
+        pull = np.minimum(1.0, 0.999 * fold_distorted / np.maximum(radius, 1e-12))
+        pixels = (camera.cx, camera.cy) + offset * pull[:, None] * (camera.fx, camera.fy)
+    rays = camera.undistort_points(pixels)
+    return np.column_stack([rays, np.ones(len(rays))])
 
 
 def _tiles_covering(
