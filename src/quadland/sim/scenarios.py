@@ -8,7 +8,9 @@ what drives the vehicle (the ``source``):
   for the perception benchmarks (``table4`` is the thesis' Table 4 run);
 * ``commands``: timed attitude + thrust set-points, held until the next one;
 * ``setpoints``: timed position/yaw set-points flown by the position
-  controller of :mod:`quadland.control` on ground-truth feedback.
+  controller of :mod:`quadland.control` on ground-truth feedback;
+* ``pipeline``: closed loop on the simulated camera and IMU, through the
+  onboard pipeline (:mod:`quadland.pipeline`), following a mission script.
 
 Scenario files shipped with the package are found by name (``hover``,
 ``table4``); see :func:`shipped_scenarios`.
@@ -26,6 +28,8 @@ from pydantic import Field, model_validator
 from quadland.camera import CameraModel, camera_from_profile_or_file
 from quadland.config import StrictModel, load_yaml_model
 from quadland.errors import ConfigError
+from quadland.operator.script import ScriptEntry
+from quadland.pipeline import PipelineConfig
 from quadland.sim.dynamics import VehicleConfig
 from quadland.sim.imu import ImuConfig
 from quadland.sim.render import RenderConfig
@@ -136,7 +140,23 @@ class SetpointsSource(StrictModel):
     control_rate_hz: float = Field(100.0, gt=0, le=1000)
 
 
-Source = Annotated[KinematicSource | CommandsSource | SetpointsSource, Field(discriminator="kind")]
+class PipelineSource(StrictModel):
+    """Fly closed loop on the camera and IMU: the onboard pipeline and a mission script.
+
+    ``mission``: timed operator commands, as a user would press buttons
+    (``{t: 0.5, command: take_off}``, ``{t: 6, command: go_to_point, points:
+    [[0.4, 0, 0.8]]}``, ``{t: 16, command: soft_land}``).
+    """
+
+    kind: Literal["pipeline"]
+    pipeline: PipelineConfig = Field(default_factory=PipelineConfig)
+    mission: list[ScriptEntry] = Field(min_length=1)
+
+
+Source = Annotated[
+    KinematicSource | CommandsSource | SetpointsSource | PipelineSource,
+    Field(discriminator="kind"),
+]
 
 
 class Scenario(StrictModel):

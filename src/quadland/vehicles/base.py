@@ -35,6 +35,7 @@ BACKENDS: dict[str, str] = {
     "crazyflie": "quadland.vehicles.crazyflie:CrazyflieBackend",
     "mavlink": "quadland.vehicles.mavlink:MavlinkBackend",
     "replay": "quadland.vehicles.replay:ReplayBackend",
+    "sim": "quadland.vehicles.sim:SimBackend",
 }
 
 

@@ -1,0 +1,193 @@
+"""Fly a scenario closed loop in the simulator, and score the flight.
+
+:func:`fly` wires a :class:`~quadland.sim.simulator.Simulator` (through the
+:class:`~quadland.vehicles.sim.SimBackend`, the same interface hardware
+backends offer) to the onboard :class:`~quadland.pipeline.Pipeline`, plays
+the scenario's mission script, and returns a :class:`FlightResult` scored
+against ground truth: where and how hard it landed, how well it knew where
+it was, how long it spent in each supervisor state.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quadland.errors import ConfigError
+from quadland.geometry import FloatArray
+from quadland.operator.script import ScriptSource
+from quadland.pipeline import FlightRecorder, Pipeline, PipelineStats
+from quadland.sim.scenarios import PipelineSource, Scenario
+from quadland.sim.simulator import Simulator
+from quadland.supervisor import FlightState
+from quadland.vehicles.sim import SimBackend
+
+ProgressCallback = Callable[[int, int], None]
+
+#: Tilt beyond which a vehicle on the ground counts as tipped over, rad.
+_TIPPED_OVER_RAD = math.radians(45.0)
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """One flight, scored against ground truth.
+
+    landing_error_m: horizontal distance of the resting vehicle from the pad
+    (NaN if it never landed); touchdown_speed_mps: vertical speed at the
+    first ground contact after take-off; estimation_rms_m: RMS of the
+    estimate's position error per axis over the airborne control steps with
+    a valid estimate; time_in_state_s: time per supervisor state;
+    onboard_cpu_fraction: wall time of the onboard pipeline per simulated second.
+    """
+
+    landed: bool
+    upright: bool
+    landing_error_m: float
+    landing_offset_m: FloatArray
+    touchdown_speed_mps: float
+    estimation_rms_m: FloatArray
+    time_in_state_s: dict[str, float]
+    final_state: str
+    transitions: list[tuple[float, str, str, str, str]]
+    stats: PipelineStats
+    sim_time_s: float
+    wall_time_s: float
+    onboard_cpu_fraction: float
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    def success(self, radius_m: float = 0.1, max_touchdown_mps: float = 0.3) -> bool:
+        """Landed upright within ``radius_m`` of the pad, touching down gently enough."""
+        return (
+            self.landed
+            and self.upright
+            and self.landing_error_m <= radius_m
+            and self.touchdown_speed_mps <= max_touchdown_mps
+        )
+
+    @property
+    def crashed(self) -> bool:
+        """Touched down faster than 1 m/s or tipped over."""
+        return self.touchdown_speed_mps > 1.0 or not self.upright
+
+
+def fly(
+    scenario: Scenario,
+    base_dir: Path | str = ".",
+    recorder: FlightRecorder | None = None,
+    progress: ProgressCallback | None = None,
+) -> FlightResult:
+    """Fly a ``pipeline`` scenario closed loop and score it."""
+    source = scenario.source
+    if not isinstance(source, PipelineSource):
+        raise ConfigError(
+            f"scenario '{scenario.name}': `quadland fly` needs source kind 'pipeline' "
+            f"(this one is '{source.kind}'); use `quadland sim` for it"
+        )
+    base_dir = Path(base_dir)
+    simulator = Simulator(scenario, base_dir)
+    backend = SimBackend(simulator, truth_sink=_TruthForwarder(recorder) if recorder else None)
+    pipeline = Pipeline(simulator.camera, source.pipeline, base_dir, recorder)
+    script = ScriptSource(source.mission)
+    period = 1.0 / source.pipeline.control_rate_hz
+    steps = math.floor(scenario.duration_s / period + 1e-9)
+    errors: list[FloatArray] = []
+    states: list[str] = []
+    wall_start = time.perf_counter()
+    for index in range(1, steps + 1):
+        t = index * period
+        for message in backend.poll(t):
+            pipeline.on_message(message, received_at=t)
+        for command in script.poll(t):
+            pipeline.submit(command)
+        backend.send(pipeline.control(t))
+        state = pipeline.supervisor.state
+        states.append(state.value)
+        truth = backend.truths[-1]
+        if state.airborne and pipeline.ekf.initialised and pipeline.ekf.quality().valid:
+            errors.append(pipeline.ekf.estimate().position - truth.position)
+        if progress is not None and (index % 50 == 0 or index == steps):
+            progress(index, steps)
+    wall = time.perf_counter() - wall_start
+    return _score(
+        scenario, source, backend, pipeline, states, errors, period, steps * period, wall
+    )
+
+
+class _TruthForwarder:
+    """Sends the simulator's ground truth (at the control rate's pace) to a flight recorder."""
+
+    def __init__(self, recorder: FlightRecorder, every: int = 5) -> None:
+        self.recorder = recorder
+        self.every = every
+        self._count = 0
+
+    def on_truth(self, truth: object) -> None:
+        if self._count % self.every == 0:
+            self.recorder.on_truth(truth)  # type: ignore[arg-type]
+        self._count += 1
+
+    def __getattr__(self, name: str) -> Callable[..., None]:
+        return lambda *args, **kwargs: None
+
+
+def _score(
+    scenario: Scenario,
+    source: PipelineSource,
+    backend: SimBackend,
+    pipeline: Pipeline,
+    states: list[str],
+    errors: list[FloatArray],
+    period: float,
+    sim_time: float,
+    wall: float,
+) -> FlightResult:
+    truths = backend.truths
+    on_ground = np.array([truth.on_ground for truth in truths])
+    velocities = np.array([truth.velocity[2] for truth in truths])
+    airborne_seen = np.flatnonzero(~on_ground)
+    touchdown_speed = math.nan
+    if airborne_seen.size:
+        after = np.flatnonzero(on_ground[airborne_seen[0] :])
+        if after.size:
+            contact = airborne_seen[0] + after[0]
+            touchdown_speed = float(max(-velocities[max(contact - 1, 0)], 0.0))
+    final = truths[-1]
+    pad = np.asarray(source.pipeline.landing_site_m, dtype=float)
+    landed = bool(
+        final.on_ground and airborne_seen.size and pipeline.supervisor.state is FlightState.REST
+    )
+    offset = final.position[:2] - pad[:2]
+    upright = bool(final.rotation[2, 2] > math.cos(_TIPPED_OVER_RAD))
+    time_in_state: dict[str, float] = {}
+    for state in states:
+        time_in_state[state] = time_in_state.get(state, 0.0) + period
+    rms = (
+        np.sqrt(np.mean(np.square(errors), axis=0)) if errors else np.full(3, math.nan)
+    )
+    transitions = [
+        (tr.t, tr.source.value, tr.target.value, tr.trigger.event.value, tr.trigger.reason)
+        for tr in pipeline.supervisor.history
+    ]
+    return FlightResult(
+        landed=landed,
+        upright=upright,
+        landing_error_m=float(np.linalg.norm(offset)) if landed else math.nan,
+        landing_offset_m=offset,
+        touchdown_speed_mps=touchdown_speed if landed else math.nan,
+        estimation_rms_m=rms,
+        time_in_state_s=time_in_state,
+        final_state=pipeline.supervisor.state.value,
+        transitions=transitions,
+        stats=pipeline.stats,
+        sim_time_s=sim_time,
+        wall_time_s=wall,
+        onboard_cpu_fraction=pipeline.stats.onboard_s / sim_time if sim_time > 0 else math.nan,
+    )

@@ -1,0 +1,285 @@
+"""The onboard loop: sensors → perception → EKF → supervisor → command.
+
+One :class:`Pipeline` runs the same way whatever the vehicle: it is fed the
+sensor messages a backend delivers (:meth:`Pipeline.on_message`) and asked
+for a command at a fixed rate (:meth:`Pipeline.control`). IMU samples drive
+the EKF's prediction at once; camera frames go through landmark perception
+and optical flow, and what they measure reaches the filter only after their
+processing latency, stamped with the time the frame was *sensed*, so the
+filter applies it in the past and re-propagates (§5.3.3).
+
+The latency of perception is either measured (the wall time of the
+processing, as on hardware) or a fixed figure, which keeps simulated runs
+exactly reproducible from their seed.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import logging
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from pydantic import Field
+
+from quadland.camera import CameraModel
+from quadland.config import StrictModel
+from quadland.control.config import (
+    DEFAULT_VEHICLE,
+    ControlConfig,
+    default_control_config,
+    load_control_config,
+)
+from quadland.estimation.config import EkfConfig, QualityConfig
+from quadland.estimation.ekf import Ekf, Measurement
+from quadland.geometry import FloatArray
+from quadland.messages import (
+    Attitude,
+    AttitudeThrustCommand,
+    CameraFrame,
+    FlowVelocity,
+    GroundTruth,
+    ImuSample,
+    LandmarkFix,
+    RangeSample,
+    StateEstimate,
+)
+from quadland.supervisor import OperatorCommand, Supervisor
+from quadland.vision.flow import FlowConfig, FlowEstimator
+from quadland.vision.landmark import LandmarkConfig
+from quadland.vision.strategies import make_detector
+
+logger = logging.getLogger(__name__)
+
+Vector3 = tuple[float, float, float]
+
+#: Camera measurements reach the filter 50–80 ms after they were sensed
+#: (exposure, delivery, processing): the original's 0.1 s freshness limit
+#: would call the estimate stale after a single missed frame.
+_LATENCY_AWARE_QUALITY = QualityConfig(max_measurement_age=0.3)
+
+#: How long IMU samples are kept for averaging the gyro over a frame interval, s.
+_IMU_HISTORY_S = 0.5
+
+
+class PipelineConfig(StrictModel):
+    """What runs onboard: which landmark, which estimators, how fast."""
+
+    landmark_design: str = Field("proposed", description="Marker design (apriltag:ID allowed).")
+    landmark_size_m: float = Field(0.2, gt=0, description="Outer size of the marker, m.")
+    strategy: str | None = Field(None, description="Landmark strategy; None: the design's.")
+    landmark: LandmarkConfig = Field(default_factory=LandmarkConfig)
+    flow_enabled: bool = True
+    flow: FlowConfig = Field(default_factory=FlowConfig)
+    ekf: EkfConfig = Field(default_factory=lambda: EkfConfig(quality=_LATENCY_AWARE_QUALITY))
+    vehicle: str = Field(
+        DEFAULT_VEHICLE, description="Controller parameters: a shipped vehicle name or a YAML path."
+    )
+    control_rate_hz: float = Field(100.0, gt=0, le=1000)
+    perception_latency_s: float | None = Field(
+        0.03,
+        ge=0,
+        le=2,
+        description="Fixed latency of a frame's measurements, s; None: measured wall time.",
+    )
+    landing_site_m: Vector3 = Field((0.0, 0.0, 0.0), description="The pad in {W}, m.")
+
+
+def control_config_for(vehicle: str, base_dir: Path) -> ControlConfig:
+    """Controller parameters from a shipped vehicle name or a YAML path (relative to base_dir)."""
+    candidate = base_dir / vehicle
+    if candidate.is_file():
+        return load_control_config(candidate)
+    return default_control_config(vehicle)
+
+
+class FlightRecorder(Protocol):
+    """Receives what the pipeline sees and decides (a flight log)."""
+
+    def on_imu(self, sample: ImuSample) -> None: ...
+    def on_attitude(self, attitude: Attitude) -> None: ...
+    def on_frame(self, frame: CameraFrame) -> None: ...
+    def on_fix(self, fix: LandmarkFix, accepted: bool, processing_ms: float) -> None: ...
+    def on_flow(self, flow: FlowVelocity) -> None: ...
+    def on_estimate(self, estimate: StateEstimate) -> None: ...
+    def on_command(self, command: AttitudeThrustCommand) -> None: ...
+    def on_transition(self, t: float, source: str, target: str, event: str, reason: str) -> None:
+        ...
+    def on_truth(self, truth: GroundTruth) -> None: ...
+
+
+@dataclass
+class PipelineStats:
+    """Counts and timings of one run of the pipeline."""
+
+    frames: int = 0
+    fixes: int = 0
+    fixes_accepted: int = 0
+    fixes_rejected: int = 0
+    flow_estimates: int = 0
+    refused_inputs: int = 0
+    perception_ms: list[float] = field(default_factory=list)
+    onboard_s: float = 0.0
+
+
+class Pipeline:
+    """Perception, estimation and control of one vehicle, fed by any backend."""
+
+    def __init__(
+        self,
+        camera: CameraModel,
+        config: PipelineConfig | None = None,
+        base_dir: Path | str = ".",
+        recorder: FlightRecorder | None = None,
+    ) -> None:
+        self.camera = camera
+        self.config = config if config is not None else PipelineConfig()
+        cfg = self.config
+        self.control_config = control_config_for(cfg.vehicle, Path(base_dir))
+        self.detector = make_detector(
+            camera, cfg.landmark_design, cfg.landmark_size_m, cfg.strategy, cfg.landmark
+        )
+        self.flow = FlowEstimator(camera, cfg.flow) if cfg.flow_enabled else None
+        self.ekf = Ekf(cfg.ekf)
+        self.supervisor = Supervisor(self.control_config, cfg.landing_site_m)
+        self.recorder = recorder
+        self.stats = PipelineStats()
+        self._attitude: Attitude | None = None
+        self._imu: ImuSample | None = None
+        self._imu_history: deque[ImuSample] = deque()
+        self._attitude_history: deque[Attitude] = deque()
+        self._previous_frame_t: float | None = None
+        self._pending: list[tuple[float, int, Measurement, float]] = []
+        self._sequence = itertools.count()
+        self._logged_transitions = 0
+
+    # ------------------------------------------------------------- commands
+    def submit(self, command: OperatorCommand) -> None:
+        """An operator command (take off, land …) for the next control step."""
+        self.supervisor.submit(command)
+
+    # ------------------------------------------------------------- messages
+    def on_message(self, message: object, received_at: float) -> None:
+        """Take one sensor message that arrived at ``received_at`` (s, the backend's clock)."""
+        start = time.perf_counter()
+        if isinstance(message, ImuSample):
+            self._on_imu(message)
+        elif isinstance(message, Attitude):
+            self._attitude = message
+            self._attitude_history.append(message)
+            while self._attitude_history[0].t < message.t - _IMU_HISTORY_S:
+                self._attitude_history.popleft()
+            if self.recorder is not None:
+                self.recorder.on_attitude(message)
+        elif isinstance(message, CameraFrame):
+            self._on_frame(message, received_at)
+        elif isinstance(message, RangeSample):
+            self._schedule(message, received_at, 0.0)
+        self.stats.onboard_s += time.perf_counter() - start
+
+    def _on_imu(self, sample: ImuSample) -> None:
+        self._imu = sample
+        self._imu_history.append(sample)
+        while self._imu_history and self._imu_history[0].t < sample.t - _IMU_HISTORY_S:
+            self._imu_history.popleft()
+        if self.recorder is not None:
+            self.recorder.on_imu(sample)
+        if self._attitude is not None and not self.ekf.try_predict(sample, self._attitude):
+            self.stats.refused_inputs += 1
+
+    def _attitude_at(self, t: float) -> Attitude | None:
+        """The autopilot attitude reported nearest to time t (s), if any is kept."""
+        if not self._attitude_history:
+            return None
+        return min(self._attitude_history, key=lambda attitude: abs(attitude.t - t))
+
+    def _mean_gyro(self, start: float, end: float) -> FloatArray | None:
+        samples = [s.gyro for s in self._imu_history if start < s.t <= end]
+        return np.mean(samples, axis=0) if samples else None
+
+    def _on_frame(self, frame: CameraFrame, received_at: float) -> None:
+        self.stats.frames += 1
+        if self.recorder is not None:
+            self.recorder.on_frame(frame)
+        start = time.perf_counter()
+        attitude = self._attitude_at(frame.t)
+        detection = self.detector.process(frame.image, frame.t, attitude)
+        measurements: list[Measurement] = []
+        if detection.fix is not None:
+            self.stats.fixes += 1
+            measurements.append(detection.fix)
+        if self.flow is not None:
+            flow = self._flow(frame)
+            if flow is not None:
+                self.stats.flow_estimates += 1
+                measurements.append(flow)
+                if self.recorder is not None:
+                    self.recorder.on_flow(flow)
+        processing_ms = (time.perf_counter() - start) * 1e3
+        self.stats.perception_ms.append(processing_ms)
+        latency = self.config.perception_latency_s
+        delay = processing_ms / 1e3 if latency is None else latency
+        for measurement in measurements:
+            self._schedule(measurement, received_at, delay, processing_ms)
+
+    def _flow(self, frame: CameraFrame) -> FlowVelocity | None:
+        """v/d from the flow of this frame; the EKF scales it by its own height.
+
+        The height is deliberately not given to the flow estimator: a metric
+        velocity scaled by the filter's height would feed the filter its own
+        error back as a measurement; v/d with its Jacobian through the height
+        lets the filter learn the height from it instead.
+        """
+        assert self.flow is not None
+        previous, self._previous_frame_t = self._previous_frame_t, frame.t
+        gyro = self._mean_gyro(previous if previous is not None else frame.t - 0.05, frame.t)
+        if gyro is None:
+            return None
+        result = self.flow.process(frame.t, frame.image, gyro, None)
+        return result if isinstance(result, FlowVelocity) else None
+
+    def _schedule(
+        self, measurement: Measurement, received_at: float, delay: float, processing_ms: float = 0.0
+    ) -> None:
+        heapq.heappush(
+            self._pending, (received_at + delay, next(self._sequence), measurement, processing_ms)
+        )
+
+    # -------------------------------------------------------------- control
+    def control(self, t: float) -> AttitudeThrustCommand:
+        """The command for time t (s): apply measurements that are ready, then step control."""
+        start = time.perf_counter()
+        while self._pending and self._pending[0][0] <= t:
+            _, _, measurement, processing_ms = heapq.heappop(self._pending)
+            record = self.ekf.try_update(measurement)
+            if record is None:
+                self.stats.refused_inputs += 1
+                continue
+            if isinstance(measurement, LandmarkFix):
+                accepted = record.status not in ("rejected", "stale")
+                self.stats.fixes_accepted += accepted
+                self.stats.fixes_rejected += not accepted
+                if self.recorder is not None:
+                    self.recorder.on_fix(measurement, accepted, processing_ms)
+        estimate = self.ekf.estimate() if self.ekf.initialised else None
+        command = self.supervisor.step(t, estimate, self._imu)
+        if self.recorder is not None:
+            if estimate is not None:
+                self.recorder.on_estimate(estimate)
+            self.recorder.on_command(command)
+            for transition in self.supervisor.history[self._logged_transitions :]:
+                self.recorder.on_transition(
+                    transition.t,
+                    transition.source.value,
+                    transition.target.value,
+                    transition.trigger.event.value,
+                    transition.trigger.reason,
+                )
+            self._logged_transitions = len(self.supervisor.history)
+        self.stats.onboard_s += time.perf_counter() - start
+        return command
