@@ -351,6 +351,8 @@ def test_bad_camera_poses_are_input_errors() -> None:
         renderer.render([], 0.0)
     with pytest.raises(InputDataError):
         renderer.render([(np.eye(2), np.zeros(3))], 0.0)
+    with pytest.raises(InputDataError, match="not finite"):
+        renderer.render([(np.eye(3), np.array([0.0, np.nan, 1.0]))], 0.0)
 
 
 def test_platform_beyond_the_horizon_leaves_no_mirrored_ghost() -> None:

@@ -120,11 +120,8 @@ class _Surface:
 
     @classmethod
     def of(cls, texture: Texture, bounded: bool) -> _Surface:
-        half = 0.5 * np.array([texture.width_m, texture.height_m])
-        corners = half * np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
-        steps = np.linspace(0.0, 1.0, _EDGE_SAMPLES, endpoint=False)[:, None]
-        edges = [corners[i] + steps * (corners[(i + 1) % 4] - corners[i]) for i in range(4)]
-        outline = np.concatenate(edges)
+        half_w, half_h = 0.5 * texture.width_m, 0.5 * texture.height_m
+        outline = _rectangle_outline(-half_w, -half_h, half_w, half_h)
         outline = np.column_stack([outline, np.ones(len(outline))])
         return cls(texture, bounded, texture.texel_from_plane(), outline)
 
@@ -509,6 +506,8 @@ def _checked_pose(pose: CameraPose) -> tuple[FloatArray, FloatArray]:
         raise InputDataError(
             "render: each camera pose must be (R_WC as 3×3, p_WC as a 3-vector)"
         ) from None
+    if not (np.all(np.isfinite(rotation)) and np.all(np.isfinite(position))):
+        raise InputDataError("render: the camera pose is not finite (NaN or infinity)")
     return rotation, position
 
 
@@ -523,17 +522,21 @@ def _ray_steps_per_pixel(
     return np.stack([along_u, along_v], axis=2), usable
 
 
+def _rectangle_outline(x0: float, y0: float, x1: float, y1: float) -> FloatArray:
+    """Points (4 · _EDGE_SAMPLES, 2) along the edges of an axis-aligned rectangle, a
+    corner every ``_EDGE_SAMPLES`` points, starting at (x0, y0)."""
+    corners = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+    steps = np.linspace(0.0, 1.0, _EDGE_SAMPLES, endpoint=False)[:, None]
+    return np.concatenate(
+        [corners[i] + steps * (corners[(i + 1) % 4] - corners[i]) for i in range(4)]
+    )
+
+
 def _box_outline_rays(camera: CameraModel, box: tuple[int, int, int, int]) -> FloatArray:
     """Homogeneous rays (n, 3) of pixels along a box's edges, those beyond the lens' valid
     disc pulled radially onto its edge: the outline of the box's valid part."""
     top, bottom, left, right = box
-    steps = np.linspace(0.0, 1.0, _EDGE_SAMPLES, endpoint=False)
-    corners = np.array(
-        [[left, top], [right - 1, top], [right - 1, bottom - 1], [left, bottom - 1]], float
-    )
-    pixels = np.concatenate(
-        [corners[i] + steps[:, None] * (corners[(i + 1) % 4] - corners[i]) for i in range(4)]
-    )
+    pixels = _rectangle_outline(left, top, right - 1, bottom - 1)
     _, fold_distorted = camera.fold_radius
     if np.isfinite(fold_distorted):
         offset = (pixels - (camera.cx, camera.cy)) / (camera.fx, camera.fy)

@@ -213,7 +213,8 @@ class World:
 
 
 def yaw_matrix(yaw: float) -> FloatArray:
-    """Rotation about z by ``yaw`` rad."""
+    """Rotation about z by ``yaw`` rad: ``euler_to_matrix(0, 0, yaw)`` without scipy's cost
+    (the renderer needs several per frame)."""
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
