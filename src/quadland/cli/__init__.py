@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "quadland.cli.bench",
     "quadland.cli.camera",
     "quadland.cli.sim",
+    "quadland.cli.fly",
     "quadland.cli.marker",
     "quadland.cli.calibrate",
     "quadland.cli.companion",

@@ -1,0 +1,111 @@
+"""``quadland fly``: fly a scenario closed loop on the simulated camera and IMU."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+DEFAULT_SCENARIO = "demo"
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def fly(
+        scenario: str = typer.Argument(
+            DEFAULT_SCENARIO, help="A scenario YAML (source kind 'pipeline') or a shipped name."
+        ),
+        seed: int | None = typer.Option(None, help="Override the scenario's seed."),
+        out: Path = typer.Option(
+            Path("flights"), "--out", "-o", help="Folder for the flight log and its plots."
+        ),
+        log: bool = typer.Option(True, help="Write the MCAP flight log and its plots."),
+    ) -> None:
+        """Take off, fly the mission and land, using only the camera and the IMU."""
+        from quadland.cli import console
+        from quadland.flight import fly as fly_scenario
+        from quadland.sim.scenarios import load_scenario
+
+        loaded, base_dir = load_scenario(scenario)
+        if seed is not None:
+            loaded = loaded.model_copy(update={"seed": seed})
+        columns = (TextColumn("[progress.description]{task.description}"), BarColumn(),
+                   TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
+                   TimeRemainingColumn())
+        log_path = out / f"{loaded.name}.mcap"
+        recorder = _open_log(log_path, loaded) if log else None
+        try:
+            with Progress(*columns, console=console, transient=True) as bar:
+                task = bar.add_task(f"fly {loaded.name}", total=1)
+                result = fly_scenario(
+                    loaded, base_dir, recorder=recorder,
+                    progress=lambda done, total: bar.update(task, completed=done, total=total),
+                )  # fmt: skip
+        finally:
+            if recorder is not None:
+                recorder.close()
+        console.print(summary_table(loaded.name, loaded.seed, result))
+        if recorder is not None:
+            console.print(f"flight log: {log_path}")
+            _plot(log_path, out / loaded.name, console)
+
+
+def _open_log(path: Path, scenario: object) -> object | None:
+    try:
+        from quadland.flightlog import FlightLogWriter
+    except ImportError:
+        return None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    meta = {"scenario": scenario.model_dump(mode="json")}  # type: ignore[attr-defined]
+    return FlightLogWriter(path, meta)
+
+
+def _plot(log_path: Path, folder: Path, console: object) -> None:
+    try:
+        from quadland.plots import plot_flight_log
+    except ImportError:
+        return
+    written = plot_flight_log(log_path, folder)
+    console.print(f"plots and report: {folder}")  # type: ignore[attr-defined]
+    del written
+
+
+def summary_table(name: str, seed: int, result: object) -> Table:
+    """The end-of-flight summary: landing, estimation, time per state, fixes."""
+    from quadland.flight import FlightResult
+
+    assert isinstance(result, FlightResult)
+    table = Table(title=f"quadland fly {name} (seed {seed})")
+    table.add_column("")
+    table.add_column("", justify="right")
+
+    def cm(value: float) -> str:
+        return "—" if math.isnan(value) else f"{value * 100:.1f} cm"
+
+    verdict = "[green]landed[/]" if result.success() else (
+        "[red]crashed[/]" if result.crashed else "[yellow]not landed on the pad[/]"
+    )  # fmt: skip
+    rows = [
+        ("result", verdict),
+        ("landing error", cm(result.landing_error_m)),
+        ("touchdown speed", "—" if math.isnan(result.touchdown_speed_mps)
+         else f"{result.touchdown_speed_mps:.2f} m/s"),
+        ("flight RMS estimation error x, y, z",
+         ", ".join(cm(v) for v in result.estimation_rms_m)),
+        ("landmark fixes accepted / rejected",
+         f"{result.stats.fixes_accepted} / {result.stats.fixes_rejected}"),
+        ("flow estimates", str(result.stats.flow_estimates)),
+        ("perception per frame (median)",
+         f"{np.median(result.stats.perception_ms):.1f} ms" if result.stats.perception_ms else "—"),
+        ("onboard CPU (fraction of one core)", f"{result.onboard_cpu_fraction:.2f}"),
+        ("real-time factor", f"{result.realtime_factor:.2f}"),
+    ]  # fmt: skip
+    rows += [(f"time in {state}", f"{seconds:.1f} s")
+             for state, seconds in result.time_in_state_s.items()]  # fmt: skip
+    for key, value in rows:
+        table.add_row(key, value)
+    return table
