@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from quadland.bench.ekf import (
+    RenderedPerception,
     SensedMeasurement,
     SquareLapTrajectory,
     SyntheticSensors,
@@ -91,6 +92,18 @@ def test_variants_change_only_the_landmark_fixes():
     assert 3 <= len(false) <= 20 and 200 not in false
     offsets = [np.linalg.norm(corrupted[i].message.position - fix.position) for i in false]
     assert all(0.5 <= offset <= 2.0 for offset in offsets)
+
+
+def test_rendered_perception_gives_late_fixes_and_flow_near_the_truth():
+    trajectory = SquareLapTrajectory(hover_before=30.0)
+    truth = [trajectory.ground_truth(t) for t in np.arange(0.0, 1.5, 0.002)]
+    measurements = RenderedPerception().measurements(truth, np.random.default_rng(0))
+    fixes = [m for m in measurements if isinstance(m.message, LandmarkFix)]
+    flows = [m for m in measurements if isinstance(m.message, FlowVelocity)]
+    assert len(fixes) >= 10 and len(flows) >= 35  # 10 Hz tags, 30 Hz flow from frame 2
+    assert all(m.delay > 0.02 for m in measurements)
+    assert all(abs(m.message.position[2] - 1.0) < 0.05 for m in fixes)
+    assert all(np.linalg.norm(m.message.velocity_over_height) < 0.05 for m in flows)
 
 
 @pytest.mark.slow

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
+import cv2
 import numpy as np
 
 from quadland.bench import ProgressCallback
@@ -38,7 +39,11 @@ from quadland.estimation.models import rotation_zyx_into
 from quadland.geometry import FloatArray, camera_pose_in_world
 from quadland.messages import Attitude, FlowVelocity, GroundTruth, ImuSample, LandmarkFix
 from quadland.sim.imu import Imu, ImuConfig
+from quadland.sim.render import RenderConfig, Renderer
 from quadland.sim.trajectories import angular_velocity_body
+from quadland.sim.world import GroundConfig, MarkerConfig, World, WorldConfig
+from quadland.vision.apriltag import AprilTagDetector
+from quadland.vision.flow import FlowEstimator
 
 GRAVITY = 9.81
 IMU_RATE_HZ = 500.0
@@ -275,6 +280,85 @@ class SyntheticSensors:
         )
 
 
+@dataclass(frozen=True)
+class RenderedPerception:
+    """Landmark fixes and flow from the perception modules on rendered frames.
+
+    The simulator's renderer draws the flight at ``frame_rate_hz`` (motion
+    blur over ``exposure_s``) over a procedural ground with the AprilTag
+    (``tag_size``) at the origin; :class:`~quadland.vision.flow.FlowEstimator`
+    runs on every frame (v/d: the height is left to the filter), with the
+    gyro averaged over the frame interval plus the simulated IMU's noise;
+    :class:`~quadland.vision.apriltag.AprilTagDetector` on every
+    ``fix_every``-th frame. A measurement reaches the filter after its
+    measured processing time plus ``transfer_delay`` (and, for flow, half a
+    frame interval: its time is the interval's middle).
+    """
+
+    name: str = "rendered perception"
+    camera: CameraModel = field(default_factory=vrep_512)
+    tag_size: float = 0.08
+    frame_rate_hz: float = 30.0
+    exposure_s: float = 0.01
+    fix_every: int = 3
+    transfer_delay: float = 0.02
+
+    def measurements(
+        self, truth: Sequence[GroundTruth], rng: np.random.Generator
+    ) -> list[SensedMeasurement]:
+        seed = int(rng.integers(2**31))
+        world = World(
+            WorldConfig(
+                ground=GroundConfig(seed=seed),
+                markers=(MarkerConfig(design="apriltag", size_m=self.tag_size),),
+            )
+        )
+        render_config = RenderConfig(exposure_s=self.exposure_s, blur_samples=2)
+        renderer = Renderer(self.camera, world, render_config, seed=seed)
+        flow = FlowEstimator(self.camera)
+        tags = AprilTagDetector(self.camera, self.tag_size, quad_decimate=1.0)
+        times = np.array([sample.t for sample in truth])
+        rates = np.array([sample.angular_velocity for sample in truth])
+        gyro_std = ImuConfig().gyro_noise_density * math.sqrt(self.frame_rate_hz)
+        interval = 1.0 / self.frame_rate_hz
+        out: list[SensedMeasurement] = []
+        threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)
+        try:
+            for index, t in enumerate(np.arange(0.0, times[-1], interval)):
+                image = renderer.render(
+                    [self._camera_pose(truth, times, s) for s in render_config.exposure_times(t)], t
+                )
+                in_interval = (times > t - interval) & (times <= t)
+                gyro = rates[in_interval].mean(axis=0) + rng.normal(0.0, gyro_std, 3)
+                start = time.thread_time()
+                velocity = flow.process(t, image, gyro)
+                if isinstance(velocity, FlowVelocity):
+                    delay = t - velocity.t + time.thread_time() - start + self.transfer_delay
+                    out.append(SensedMeasurement(velocity, delay))
+                if index % self.fix_every:
+                    continue
+                start = time.thread_time()
+                detection = tags.process(image, t)
+                if detection.fix is not None:
+                    delay = time.thread_time() - start + self.transfer_delay
+                    out.append(SensedMeasurement(detection.fix, delay))
+        finally:
+            cv2.setNumThreads(threads)
+        return out
+
+    def _camera_pose(
+        self, truth: Sequence[GroundTruth], times: FloatArray, t: float
+    ) -> tuple[FloatArray, FloatArray]:
+        sample = truth[min(int(np.searchsorted(times, t)), len(truth) - 1)]
+        return camera_pose_in_world(
+            sample.rotation,
+            sample.position,
+            self.camera.rotation_body_camera,
+            self.camera.translation_body_camera,
+        )
+
+
 # ------------------------------------------------------------------ one run
 @dataclass(frozen=True)
 class RunStats:
@@ -402,16 +486,54 @@ def simulate_imu(
     return truth, readings
 
 
+#: Figures of the rendered-perception run that ``full`` adds, as ``perception.<name>``.
+PERCEPTION_METRICS = (
+    "rms_x_m",
+    "rms_y_m",
+    "rms_z_m",
+    "inside_3sigma",
+    "nees_mean",
+    "out_of_view.max_error_m",
+    "fixes.error_rms_m",
+    "fixes.rejected_fraction",
+)
+
+
 def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
-    """The §6.2.1.3 run and its variants; ``full`` averages over five seeds."""
+    """The §6.2.1.3 run and its variants with synthetic sensors.
+
+    ``full`` averages five seeds and adds the run with the perception
+    modules on rendered frames (``perception.*``, about a minute more).
+    """
     seeds = list(range(seed, seed + (5 if full else 1)))
+    steps = len(seeds) + int(full)
     per_seed = []
     for done, one_seed in enumerate(seeds):
         per_seed.append(run_variants(one_seed, SyntheticSensors(), SquareLapTrajectory()))
         if progress is not None:
-            progress(done + 1, len(seeds))
+            progress(done + 1, steps)
     metrics = {name: float(np.mean([m[name] for m in per_seed])) for name in per_seed[0]}
     metrics["out_of_view.max_error_m"] = max(m["out_of_view.max_error_m"] for m in per_seed)
+    notes = {
+        "mode": "synthetic sensors: landmark fixes and v/d flow from truth + noise at the "
+        "modules' rates, view limits and delays; IMU and attitude from quadland.sim.imu",
+        "run": "square of side 2 m around the tag at 1 m height, 0.3 m/s, 90° of yaw per "
+        "side; tag 0.08 m seen by the V-REP 512 px camera only near the origin",
+        "statistics": "errors of the real-time estimate at 50 Hz after initialisation; "
+        "inside_3sigma: all three axes within 3σ; nees_mean: position NEES (3 dof, "
+        "ideal 3); rms ratios on the 3-D RMS with the same noise draws; fixes.*: the "
+        "landmark fixes' own error and the share the gate turned down",
+        "seeds": ", ".join(str(s) for s in seeds),
+    }
+    if full:
+        perception = run_variants(seed, RenderedPerception(), SquareLapTrajectory())
+        metrics.update({f"perception.{name}": perception[name] for name in PERCEPTION_METRICS})
+        notes["perception"] = (
+            "perception.*: the same run with AprilTagDetector and FlowEstimator on "
+            f"rendered frames (seed {seed}); their figures include the modules' own errors"
+        )
+        if progress is not None:
+            progress(steps, steps)
     return BenchResult(
         suite="ekf",
         seed=seed,
@@ -428,17 +550,7 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
             "update_us_median": 50.0,
         },
         goal_kinds={"inside_3sigma": "min", "false_fixes.rejected_fraction": "min"},
-        notes={
-            "mode": "synthetic sensors: landmark fixes and v/d flow from truth + noise "
-            "(not yet the perception modules on rendered frames); IMU and attitude from "
-            "quadland.sim.imu",
-            "run": "square of side 2 m around the tag at 1 m height, 0.3 m/s, 90° of yaw per "
-            "side; tag 0.08 m seen by the V-REP 512 px camera only near the origin",
-            "statistics": "errors of the real-time estimate at 50 Hz after initialisation; "
-            "inside_3sigma: all three axes within 3σ; nees_mean: position NEES (3 dof, "
-            "ideal 3); rms ratios on the 3-D RMS with the same noise draws",
-            "seeds": ", ".join(str(s) for s in seeds),
-        },
+        notes=notes,
     )
 
 
@@ -465,6 +577,13 @@ def run_variants(
     false_ids = {id(corrupted[i].message) for i in false_indices}
     false_records = [r for sensed, r in with_false.records if id(sensed.message) in false_ids]
     rejected = sum(record.status == "rejected" for record in false_records)
+    fixes = [(sensed, record) for sensed, record in base.records if record.kind == "landmark"]
+    times = np.array([state.t for state in truth])
+    fix_errors = [
+        sensed.message.position - truth[int(np.searchsorted(times, record.t))].position
+        for sensed, record in fixes
+        if isinstance(sensed.message, LandmarkFix)
+    ]
     inside = np.all(np.abs(base.errors) <= 3.0 * base.sigmas, axis=1)
     out_of_view = ~base.visible
     rms = base.rms
@@ -481,4 +600,6 @@ def run_variants(
         "false_fixes.rejected_fraction": rejected / max(len(false_records), 1),
         "latency_150ms.rms_ratio": late.rms_total / zero_latency.rms_total,
         "update_us_median": float(np.median(base.predict_us)),
+        "fixes.error_rms_m": float(np.sqrt(np.mean(np.sum(np.square(fix_errors), axis=1)))),
+        "fixes.rejected_fraction": sum(r.status == "rejected" for _, r in fixes) / len(fixes),
     }
