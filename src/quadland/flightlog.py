@@ -490,7 +490,7 @@ class FlightLogWriter:
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._frames_seen = 0
-        self._last_pose_t: dict[str, float] = {}
+        self._last_pose_slot: dict[str, int] = {}
         self._calibrated_camera: object | None = None
         self._failed = False
         self._closed = False
@@ -541,11 +541,11 @@ class FlightLogWriter:
         self._write(topic, values["t"], _encode_fields(TOPICS[topic], values))
 
     def _pose_due(self, topic: str, t: float) -> bool:
-        """Whether a pose on ``topic`` at t is due, keeping to ``pose_rate_hz``."""
-        last = self._last_pose_t.get(topic)
-        if last is not None and 0.0 <= t - last < 1.0 / self.config.pose_rate_hz:
+        """Whether a pose on ``topic`` at t is due: one per 1/``pose_rate_hz`` time slot."""
+        slot = math.floor(t * self.config.pose_rate_hz)
+        if self._last_pose_slot.get(topic) == slot:
             return False
-        self._last_pose_t[topic] = t
+        self._last_pose_slot[topic] = slot
         return True
 
     def _write_pose(
@@ -718,7 +718,7 @@ class Stream:
         return len(self.t)
 
     def __getitem__(self, name: str) -> NDArray[Any]:
-        return self.fields[name]
+        return self.t if name == "t" else self.fields[name]
 
 
 @dataclass(frozen=True)
@@ -756,13 +756,13 @@ class FlightLog:
 
     @property
     def time_span(self) -> tuple[float, float]:
-        """First and last sensing time of any stream, s ((0, 0) for an empty log)."""
+        """First and last sensing time of anything in the log, s ((0, 0) for an empty log)."""
         streams = (self.imu, self.attitude, self.fixes, self.flow, self.estimates)
-        times = [s.t for s in (*streams, self.commands, self.truth) if len(s)]
-        times += [np.array([tr.t for tr in self.transitions])] if self.transitions else []
-        if not times:
-            return 0.0, 0.0
+        times = [s.t for s in (*streams, self.commands, self.truth)]
+        times += [np.array([tr.t for tr in self.transitions]), self.image_times]
         joined = np.concatenate(times)
+        if not len(joined):
+            return 0.0, 0.0
         return float(joined.min()), float(joined.max())
 
 

@@ -1,0 +1,38 @@
+"""``quadland plot LOG``: figures like Figs. 27–30 and a one-page HTML report of a flight log."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+
+def default_report_folder(log: Path) -> Path:
+    """``flight.mcap`` → ``flight_report/`` beside it."""
+    return log.with_name(f"{log.stem}_report")
+
+
+def register(app: typer.Typer) -> None:
+    @app.command()
+    def plot(
+        log: Path = typer.Argument(..., help="Flight log (.mcap) written by quadland fly."),
+        out: Path | None = typer.Option(
+            None, "--out", help="Folder for the PNGs and report.html [default: LOG_report/]."
+        ),
+    ) -> None:
+        """Plot a flight log: trajectory, height, error, uncertainty, fixes; HTML report."""
+        from quadland.cli import console
+        from quadland.flightlog import read_flight_log
+        from quadland.report import summary_rows, write_report
+
+        report = write_report(read_flight_log(log), out or default_report_folder(log))
+        table = Table(title=f"flight {log.name}")
+        table.add_column("")
+        table.add_column("", justify="right")
+        for label, value in summary_rows(report.summary):
+            table.add_row(label, value)
+        console.print(table)
+        for note in report.notes:
+            console.print(f"[yellow]{note}[/]")
+        console.print(f"wrote {report.html} ({len(report.figures)} figures in {report.directory})")
