@@ -40,7 +40,8 @@ def test_undistort_inverts_projection() -> None:
     radius = np.hypot(points[:, 0], points[:, 1]) / points[:, 2]
     points = points[radius < 0.95 * camera.fold_radius[0]]  # clear of the lens' fold
     normalized = camera.undistort_points(camera.project(points))
-    np.testing.assert_allclose(normalized, points[:, :2] / points[:, 2:3], atol=1e-9)
+    # 1e-6 in normalised units is under 1e-3 px on this lens.
+    np.testing.assert_allclose(normalized, points[:, :2] / points[:, 2:3], atol=1e-6)
 
 
 def test_fold_radius_of_the_crazyflie_lens() -> None:

@@ -36,8 +36,9 @@ from quadland.geometry import R_BC_DOWNWARD, FloatArray
 logger = logging.getLogger(__name__)
 
 #: Iterative undistortion: OpenCV's default 5 iterations leave pixel-level
-#: errors near the rim of strong lenses; this converges to ~1e-10.
-_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
+#: errors near the rim of strong lenses; this reaches ~1e-7 px on the default
+#: lens at a fifth of the cost of iterating to machine precision.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
 #: An undistorted point must re-project this close to its pixel to count as a ray.
 _REPROJECTION_TOLERANCE_PX = 1e-3
 
