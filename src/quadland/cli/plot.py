@@ -27,7 +27,7 @@ def register(app: typer.Typer) -> None:
         from quadland.report import summary_rows, write_report
 
         report = write_report(read_flight_log(log), out or default_report_folder(log))
-        table = Table(title=f"flight {log.name}")
+        table = Table(title=f"flight {log.name}", show_header=False)
         table.add_column("")
         table.add_column("", justify="right")
         for label, value in summary_rows(report.summary):

@@ -136,18 +136,34 @@ def height_figure(log: FlightLog) -> Figure:
     _plot_fixes(ax, log, 2, "t")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("z (m)")
-    ax.legend(loc="upper left", fontsize="small", ncols=3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     return figure
 
 
+def _airborne_limits(values: FloatArray, airborne: np.ndarray) -> tuple[float, float] | None:
+    """y limits showing the airborne samples (values: (N, k)); None if it never flew."""
+    if not airborne.any():
+        return None
+    extent = 1.2 * float(np.nanmax(np.abs(values[airborne]))) or 1e-3
+    return -extent, extent
+
+
 def error_figure(errors: EstimationErrors) -> Figure:
-    """Estimation error per axis with ±3σ bounds (Figs. 27b, 29b, 30b)."""
+    """Estimation error per axis with ±3σ bounds (Figs. 27b, 29b, 30b), scaled to the flight."""
     figure = _figure(3, "Estimation error and ±3σ bounds (Figs. 27b, 29b, 30b)")
+    grounded = ~errors.airborne
     for axis, ax in enumerate(figure.axes):
         bound = SIGMA_BOUND * errors.sigma[:, axis]
+        ax.fill_between(
+            errors.t, 0, 1, where=grounded, color="0.85", transform=ax.get_xaxis_transform(),
+            label="on ground (not scored)",
+        )  # fmt: skip
         ax.plot(errors.t, errors.error[:, axis], color="tab:red", label="estimate − truth")
         ax.plot(errors.t, bound, "k--", linewidth=0.8, label="±3σ")
         ax.plot(errors.t, -bound, "k--", linewidth=0.8)
+        limits = _airborne_limits(np.column_stack([errors.error[:, axis], bound]), errors.airborne)
+        if limits is not None:
+            ax.set_ylim(*limits)
         ax.set_ylabel(f"error {AXES[axis]} (m)")
     figure.axes[0].legend(loc="upper right", fontsize="small")
     figure.axes[-1].set_xlabel("t (s)")

@@ -120,9 +120,7 @@ def estimation_errors(log: FlightLog) -> EstimationErrors | None:
         return None
     times = estimates.t[inside]
     error = estimates["position"][inside] - truth_positions_at(log, times)
-    sigma = np.sqrt(
-        np.clip(np.diagonal(estimates["covariance"][inside], axis1=1, axis2=2), 0, None)
-    )
+    sigma = position_sigma(estimates["covariance"][inside])
     latest_truth = np.searchsorted(truth.t, times, side="right") - 1
     airborne = ~truth["on_ground"][latest_truth]
     return EstimationErrors(times, error, sigma, airborne)
