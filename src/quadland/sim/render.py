@@ -420,13 +420,15 @@ class Renderer:
         Footprint of a pixel: level-0 texels along the longer of its two sides mapped onto
         the plane's texture coordinates (as GPUs pick mipmaps: a tilted view blurs rather
         than aliases). A group's level is the rounded mean of log2 footprint over its
-        samples that see the plane (a group without any takes the mean of all).
+        samples that see the plane (a group without any usable sample takes the mean of
+        all); a group with samples beyond the plane's horizon takes the coarsest level.
         ``samples``: group-major, the same number per group.
         """
         mapped = samples.rays @ texel_from_ray.T
         keep = (mapped[:, 2] > 0) & samples.usable
+        coarsest = len(surface.texture.pyramid) - 1
         if not np.any(keep):
-            return [0] * groups
+            return [coarsest] * groups
         w = np.where(keep, mapped[:, 2], 1.0)
         texels = mapped[:, :2] / w[:, None]
 
@@ -441,7 +443,9 @@ class Renderer:
         sums = log2_footprint.reshape(groups, -1).sum(axis=1)
         counts = keep.reshape(groups, -1).sum(axis=1)
         mean = np.where(counts > 0, sums / np.maximum(counts, 1), sums.sum() / counts.sum())
-        levels = np.clip(np.round(mean), 0, len(surface.texture.pyramid) - 1)
+        # A group with samples beyond the plane's horizon sees it ever more minified there.
+        beyond_horizon = (samples.usable & (mapped[:, 2] <= 0)).reshape(groups, -1).any(axis=1)
+        levels = np.where(beyond_horizon, coarsest, np.clip(np.round(mean), 0, coarsest))
         return [int(level) for level in levels]
 
     def _grid_samples(self, box: tuple[int, int, int, int], per_side: int) -> _RaySamples:
