@@ -197,3 +197,23 @@ def test_cli_plot_bad_input(
     error = capsys.readouterr().err.strip()
     assert message in error and "\n" not in error
     assert not (tmp_path / "flight_report").exists()
+
+
+def test_scenario_meta_without_landmark_position(tmp_path: Path) -> None:
+    """``quadland fly`` stores the scenario as a dict; the target then defaults to the origin."""
+    path = tmp_path / "demo.mcap"
+    with FlightLogWriter(path, {"scenario": {"name": "demo", "seed": 3}}) as log:
+        for t, z, grounded in ((0.0, 0.0, True), (1.0, 0.5, False), (2.0, 0.0, True)):
+            position = np.array([0.3, -0.4, z])
+            log.on_truth(
+                GroundTruth(t, position, np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3), grounded)
+            )
+            attitude = Attitude(t, 0.0, 0.0, 0.0)
+            log.on_estimate(
+                StateEstimate(t, position, np.zeros(3), attitude, np.eye(6) * 1e-4, True)
+            )
+    report = write_report(read_flight_log(path), tmp_path / "report")
+    assert "<title>Flight report: demo</title>" in report.html.read_text(encoding="utf-8")
+    assert any("no landmark_position" in note for note in report.notes)
+    assert report.summary.landing_error == pytest.approx((0.3, -0.4, 0.5))
+    assert report.summary.rms_error == (0.0, 0.0, 0.0)

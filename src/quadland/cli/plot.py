@@ -23,10 +23,10 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Plot a flight log: trajectory, height, error, uncertainty, fixes; HTML report."""
         from quadland.cli import console
-        from quadland.flightlog import read_flight_log
-        from quadland.report import summary_rows, write_report
+        from quadland.plots import plot_flight_log
+        from quadland.report import summary_rows
 
-        report = write_report(read_flight_log(log), out or default_report_folder(log))
+        report = plot_flight_log(log, out or default_report_folder(log))
         table = Table(title=f"flight {log.name}", show_header=False)
         table.add_column("")
         table.add_column("", justify="right")

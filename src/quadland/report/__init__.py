@@ -20,6 +20,7 @@ from quadland.report.html import render_page
 from quadland.report.summary import (
     FlightSummary,
     estimation_errors,
+    flight_name,
     summarize,
     summary_rows,
 )
@@ -73,6 +74,10 @@ def _figures_and_notes(log: FlightLog) -> tuple[list[tuple[str, Figure]], list[s
     ]
     if not len(log.estimates):
         notes.append("No state estimates in this log: the figures show sensors only.")
+    if "landmark_position" not in log.meta:
+        notes.append(
+            "The log's meta gives no landmark_position: the target is taken at the origin."
+        )
     return [(stem, draw()) for stem, draw in drawn], notes
 
 
@@ -95,7 +100,7 @@ def write_report(log: FlightLog, directory: str | Path) -> Report:
         path.write_bytes(png)
         paths.append(path)
         pngs.append(((figure.get_suptitle() or stem), png))
-    title = f"Flight report: {log.meta.get('scenario', log.path.stem)}"
+    title = f"Flight report: {flight_name(log)}"
     html_path = directory / "report.html"
     html_path.write_text(render_page(title, summary_rows(summary), notes, pngs), encoding="utf-8")
     summary_path = directory / "summary.json"

@@ -64,6 +64,14 @@ class FlightSummary:
         return asdict(self)
 
 
+def flight_name(log: FlightLog) -> str:
+    """The scenario's name from the meta (a name, or a scenario dict with one), else the file's."""
+    scenario = log.meta.get("scenario")
+    if isinstance(scenario, dict):
+        scenario = scenario.get("name")
+    return scenario if isinstance(scenario, str) and scenario else log.path.stem
+
+
 def landmark_position(log: FlightLog) -> FloatArray:
     """The landing target's position in {W} (m) from the log's meta; the origin by default."""
     value = log.meta.get("landmark_position", (0.0, 0.0, 0.0))
