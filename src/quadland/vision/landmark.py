@@ -86,7 +86,10 @@ H_BOX_DIAGONAL = 2.0 * float(np.hypot(H_LEG_X[1], H_HALF_HEIGHT))
 #: Index of the rectangle-fill feature in a descriptor, and how far the
 #: pixel-space value (lens distortion and tilt included) may be from the model's.
 _RECT_FILL_FEATURE = 7
+_FILL_FEATURE = 9
 _PIXEL_RECT_FILL_TOLERANCE = 0.15
+#: Contours are thinned to at most this many points before sub-pixel refinement.
+_MAX_REFINED_POINTS = 120
 #: Smallest pixel area of a nested level's disc (≈ 40 px across: keys ≥ 5 px).
 _NESTED_MIN_AREA_PX = 1250.0
 
@@ -464,6 +467,8 @@ class LandmarkDetector:
     ) -> _Candidate | None:
         if not self._plausible(blobs, index, contour, window, locked, outer):
             return None
+        if locked and self.design != "nested":
+            return self._follow(blobs, index, contour, window)
         pad_view = self._pad_view(contour, window, rotation_vc)
         if not np.all(np.isfinite(pad_view)):
             return None
@@ -492,6 +497,28 @@ class LandmarkDetector:
                 return None
             distance += hole_model.distance(hole_descriptor)
         return _Candidate(index, pad_view, distance, hole=hole)
+
+    def _follow(
+        self, blobs: BlobContours, index: int, contour: NDArray[np.int32], window: _Window
+    ) -> _Candidate | None:
+        """While locked, the dynamic part decides (thesis §5.3.1): a blob of the last
+        one's size and fill near where it was; the pattern check at the pose confirms it."""
+        primary, hole_model = self._models[0]
+        hole = None
+        if hole_model is not None:
+            holes = blobs.children(index)
+            if not holes:
+                return None
+            areas = {c: cv2.contourArea(blobs.contours[c]) for c in holes}
+            hole = max(areas, key=lambda c: areas[c])
+            fill = 1.0 - sum(areas.values()) / max(cv2.contourArea(contour), 1.0)
+            if abs(fill - primary.mean[_FILL_FEATURE]) > 2.0 * primary.tolerance[_FILL_FEATURE]:
+                return None
+        x, y, w, h = cv2.boundingRect(contour)
+        center = window.to_frame(np.array([[x + (w - 1) / 2.0, y + (h - 1) / 2.0]]))[0]
+        state = self._state
+        distance = float(np.linalg.norm(center - state.center_px)) / max(state.radius_px, 1.0)
+        return _Candidate(index, np.empty((0, 2)), distance, hole=hole)
 
     def _classify_nested(
         self,
@@ -530,7 +557,9 @@ class LandmarkDetector:
 
         Edges are found in the frame itself, searching further for a downsampled window.
         """
-        pixels = window.to_frame(contour_points(blobs.contours[index]))
+        pixels = contour_points(blobs.contours[index])
+        stride = int(np.ceil(len(pixels) / _MAX_REFINED_POINTS))
+        pixels = window.to_frame(pixels[::stride])
         reach = 2.0 + 0.5 * (window.scale - 1)
         refined, blur = refine_edges(frame, pixels, reach)
         normalized = sample_rays(self._rays, refined)
