@@ -37,12 +37,13 @@ _TIPPED_OVER_RAD = math.radians(45.0)
 class FlightResult:
     """One flight, scored against ground truth.
 
-    landing_error_m: horizontal distance of the resting vehicle from the pad
-    (NaN if it never landed); touchdown_speed_mps: vertical speed at the
+    landing_error_m: horizontal distance of the resting vehicle from the pad,
+    in the landmark's frame (NaN if it never landed); touchdown_speed_mps: vertical speed at the
     first ground contact after take-off; estimation_rms_m: RMS of the
     estimate's position error per axis over the airborne control steps with
     a valid estimate; time_in_state_s: time per supervisor state;
-    onboard_cpu_fraction: wall time of the onboard pipeline per simulated second.
+    onboard_cpu_fraction: CPU time of the onboard pipeline (its thread) per
+    simulated second.
     """
 
     landed: bool
@@ -57,11 +58,14 @@ class FlightResult:
     stats: PipelineStats
     sim_time_s: float
     wall_time_s: float
+    cpu_time_s: float
     onboard_cpu_fraction: float
 
     @property
     def realtime_factor(self) -> float:
-        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+        """Simulated time per second of this process' CPU time (one core), so the
+        figure does not depend on what else the machine is running."""
+        return self.sim_time_s / self.cpu_time_s if self.cpu_time_s > 0 else math.inf
 
     def success(self, radius_m: float = 0.1, max_touchdown_mps: float = 0.3) -> bool:
         """Landed upright within ``radius_m`` of the pad, touching down gently enough."""
@@ -98,9 +102,12 @@ def fly(
     script = ScriptSource(source.mission)
     period = 1.0 / source.pipeline.control_rate_hz
     steps = math.floor(scenario.duration_s / period + 1e-9)
+    # The pipeline estimates in the landmark's frame {L}: score it there.
+    rotation_wl, position_wl = simulator.world.marker_pose(0, 0.0)
     errors: list[FloatArray] = []
     states: list[str] = []
     wall_start = time.perf_counter()
+    cpu_start = time.process_time()
     for index in range(1, steps + 1):
         t = index * period
         for message in backend.poll(t):
@@ -110,15 +117,18 @@ def fly(
         backend.send(pipeline.control(t))
         state = pipeline.supervisor.state
         states.append(state.value)
-        truth = backend.truths[-1]
+        truth_in_landmark = rotation_wl.T @ (backend.truths[-1].position - position_wl)
         if state.airborne and pipeline.ekf.initialised and pipeline.ekf.quality().valid:
-            errors.append(pipeline.ekf.estimate().position - truth.position)
+            errors.append(pipeline.ekf.estimate().position - truth_in_landmark)
         if progress is not None and (index % 50 == 0 or index == steps):
             progress(index, steps)
     wall = time.perf_counter() - wall_start
+    cpu = time.process_time() - cpu_start
+    final_in_landmark = rotation_wl.T @ (backend.truths[-1].position - position_wl)
     return _score(
-        scenario, source, backend, pipeline, states, errors, period, steps * period, wall
-    )
+        source, backend, pipeline, states, errors, final_in_landmark, period, steps * period,
+        wall, cpu,
+    )  # fmt: skip
 
 
 class _TruthForwarder:
@@ -139,15 +149,16 @@ class _TruthForwarder:
 
 
 def _score(
-    scenario: Scenario,
     source: PipelineSource,
     backend: SimBackend,
     pipeline: Pipeline,
     states: list[str],
     errors: list[FloatArray],
+    final_in_landmark: FloatArray,
     period: float,
     sim_time: float,
     wall: float,
+    cpu: float,
 ) -> FlightResult:
     truths = backend.truths
     on_ground = np.array([truth.on_ground for truth in truths])
@@ -164,7 +175,7 @@ def _score(
     landed = bool(
         final.on_ground and airborne_seen.size and pipeline.supervisor.state is FlightState.REST
     )
-    offset = final.position[:2] - pad[:2]
+    offset = final_in_landmark[:2] - pad[:2]
     upright = bool(final.rotation[2, 2] > math.cos(_TIPPED_OVER_RAD))
     time_in_state: dict[str, float] = {}
     for state in states:
@@ -189,5 +200,6 @@ def _score(
         stats=pipeline.stats,
         sim_time_s=sim_time,
         wall_time_s=wall,
+        cpu_time_s=cpu,
         onboard_cpu_fraction=pipeline.stats.onboard_s / sim_time if sim_time > 0 else math.nan,
     )

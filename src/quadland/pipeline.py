@@ -87,7 +87,9 @@ class PipelineConfig(StrictModel):
         le=2,
         description="Fixed latency of a frame's measurements, s; None: measured wall time.",
     )
-    landing_site_m: Vector3 = Field((0.0, 0.0, 0.0), description="The pad in {W}, m.")
+    landing_site_m: Vector3 = Field(
+        (0.0, 0.0, 0.0), description="Where to land in the landmark frame {L}, m."
+    )
 
 
 def control_config_for(vehicle: str, base_dir: Path) -> ControlConfig:
@@ -115,7 +117,12 @@ class FlightRecorder(Protocol):
 
 @dataclass
 class PipelineStats:
-    """Counts and timings of one run of the pipeline."""
+    """Counts and timings of one run of the pipeline.
+
+    perception_ms: wall time of each frame's perception; onboard_s: CPU time
+    of this thread spent in the pipeline (so it fits a companion computer's
+    budget regardless of what else runs on the machine).
+    """
 
     frames: int = 0
     fixes: int = 0
@@ -166,7 +173,7 @@ class Pipeline:
     # ------------------------------------------------------------- messages
     def on_message(self, message: object, received_at: float) -> None:
         """Take one sensor message that arrived at ``received_at`` (s, the backend's clock)."""
-        start = time.perf_counter()
+        start = time.thread_time()
         if isinstance(message, ImuSample):
             self._on_imu(message)
         elif isinstance(message, Attitude):
@@ -180,7 +187,7 @@ class Pipeline:
             self._on_frame(message, received_at)
         elif isinstance(message, RangeSample):
             self._schedule(message, received_at, 0.0)
-        self.stats.onboard_s += time.perf_counter() - start
+        self.stats.onboard_s += time.thread_time() - start
 
     def _on_imu(self, sample: ImuSample) -> None:
         self._imu = sample
@@ -253,7 +260,7 @@ class Pipeline:
     # -------------------------------------------------------------- control
     def control(self, t: float) -> AttitudeThrustCommand:
         """The command for time t (s): apply measurements that are ready, then step control."""
-        start = time.perf_counter()
+        start = time.thread_time()
         while self._pending and self._pending[0][0] <= t:
             _, _, measurement, processing_ms = heapq.heappop(self._pending)
             record = self.ekf.try_update(measurement)
@@ -281,5 +288,5 @@ class Pipeline:
                     transition.trigger.reason,
                 )
             self._logged_transitions = len(self.supervisor.history)
-        self.stats.onboard_s += time.perf_counter() - start
+        self.stats.onboard_s += time.thread_time() - start
         return command

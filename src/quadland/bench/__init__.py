@@ -24,6 +24,7 @@ ProgressCallback = Callable[[int, int], None]
 SUITES: dict[str, str] = {
     "sim": "quadland.bench.sim",
     "control": "quadland.bench.control",
+    "landing": "quadland.bench.landing",
 }
 
 
