@@ -1,0 +1,55 @@
+"""Closed-loop flights on the simulated camera and IMU, scored against ground truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadland.cli import main
+from quadland.config import model_from_data
+from quadland.flight import fly
+from quadland.sim.scenarios import Scenario, load_scenario
+
+
+def short_flight(seed: int) -> Scenario:
+    demo, _ = load_scenario("demo")
+    data = demo.model_dump(mode="json")
+    data.update(seed=seed, duration_s=12.0)
+    data["source"]["mission"] = [
+        {"t": 0.5, "command": "take_off"},
+        {"t": 6.0, "command": "soft_land"},
+    ]
+    return model_from_data(data, Scenario, "short flight")
+
+
+@pytest.mark.slow
+def test_default_demo_lands_on_the_pad() -> None:
+    scenario, base_dir = load_scenario("demo")
+    result = fly(scenario, base_dir)
+    assert result.success(), result
+    assert result.landing_error_m < 0.05
+    assert result.touchdown_speed_mps < 0.3
+    assert np.all(result.estimation_rms_m < 0.05)
+    visited = [target for _, _, target, _, _ in result.transitions]
+    assert visited == ["take_off", "hover", "go_to_point", "hover", "soft_land", "rest"]
+    assert result.stats.fixes_accepted > 100
+
+
+@pytest.mark.slow
+def test_same_seed_same_flight() -> None:
+    first, second = fly(short_flight(3)), fly(short_flight(3))
+    assert first.landed and second.landed
+    np.testing.assert_array_equal(first.landing_offset_m, second.landing_offset_m)
+    np.testing.assert_array_equal(first.estimation_rms_m, second.estimation_rms_m)
+
+
+def test_fly_refuses_a_scenario_without_the_pipeline(capsys) -> None:
+    assert main(["fly", "hover", "--no-log"]) == 2
+    assert "needs source kind 'pipeline'" in capsys.readouterr().err
+
+
+def test_fly_reports_a_missing_scenario(tmp_path: Path, capsys) -> None:
+    assert main(["fly", str(tmp_path / "nope.yaml"), "--no-log"]) == 2
+    assert "no such file" in capsys.readouterr().err
