@@ -113,7 +113,8 @@ META = {"scenario": "synthetic", "seed": 7, "landmark_position": np.array([0.5, 
 
 
 def write_flight(path: Path, flight: dict[str, list[Any]], **config: Any) -> None:
-    """Write the flight; fixes last (they arrive late, like perception's)."""
+    """Write the flight (frames as PNG unless told); fixes last: they arrive late."""
+    config.setdefault("image_format", "png")
     with FlightLogWriter(path, META, FlightLogConfig(**config)) as writer:
         for imu, attitude, estimate in zip(
             flight["imu"], flight["attitude"], flight["estimate"], strict=True
@@ -209,7 +210,7 @@ def test_transitions_meta_and_images(log_path: Path, flight: dict[str, list[Any]
         "transition"
     ]
     assert log.meta == {"scenario": "synthetic", "seed": 7, "landmark_position": [0.5, -0.25, 0.0]}
-    stored = flight["frame"][::10]  # every 10th frame by default, the first included
+    stored = flight["frame"][::10]  # every 10th frame by default, the first included, as PNG
     assert len(log.images) == len(stored) == 3
     for image, frame in zip(log.images, stored, strict=True):
         np.testing.assert_array_equal(image, frame.image)  # PNG is lossless

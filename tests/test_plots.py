@@ -31,6 +31,7 @@ TRANSITIONS = (
     (12.0, "hover", "soft_land", "soft_land", "operator"),
     (18.5, "soft_land", "rest", "success", "touchdown"),
 )
+TOUCHDOWN = TRANSITIONS[-1][0]
 EXPECTED_TIME_IN_STATE = {"rest": 0.5 + 19.99 - 18.5, "take_off": 1.5, "hover": 10.0}
 EXPECTED_TIME_IN_STATE["soft_land"] = 6.5
 N_ACCEPTED, N_REJECTED = 30, 5
@@ -58,6 +59,8 @@ def write_synthetic_flight(path: Path, with_truth: bool = True) -> None:
         for t in TIMES:
             truth = true_position(t)
             error = GROUND_ERROR if on_ground(t) else FLIGHT_ERROR
+            if t > TOUCHDOWN:  # resting estimate drifts: the landing is scored at touchdown
+                error = error + np.array([0.2 * (t - TOUCHDOWN), 0.0, 0.0])
             covariance = np.diag([*SIGMA_XY**2, sigma_z(t) ** 2, 0.01, 0.01, 0.01])
             attitude = Attitude(t, 0.0, 0.0, 0.1)
             log.on_estimate(

@@ -96,7 +96,9 @@ class FlightLogConfig(StrictModel):
     """What the flight log stores of the camera stream."""
 
     image_every: int = Field(10, ge=1, description="Store every Nth camera frame.")
-    image_format: Literal["png", "jpeg"] = Field("png", description="Encoding of stored frames.")
+    image_format: Literal["png", "jpeg"] = Field(
+        "jpeg", description="Encoding of stored frames (png: lossless, about 2.3× larger)."
+    )
     jpeg_quality: int = Field(90, ge=1, le=100, description="JPEG quality (jpeg only).")
     pose_rate_hz: float = Field(
         50.0, gt=0, description="Rate of the pose and /tf messages (for viewers), Hz."

@@ -17,6 +17,7 @@ import numpy as np
 from quadland.errors import InputDataError
 from quadland.flightlog import FlightLog
 from quadland.geometry import FloatArray
+from quadland.supervisor import FlightState
 
 
 @dataclass(frozen=True)
@@ -44,9 +45,10 @@ class FlightSummary:
 
     landing_error: true final position minus the landmark's (x, y, horizontal
     norm), m, when the true vehicle ended on the ground after flying;
-    estimated_landing_error: the same from the last estimate (real flights
-    have this one only). rms_error: flight RMS estimation error per axis (m);
-    inside_3sigma: fraction of those samples with every axis within ±3σ.
+    estimated_landing_error: the same from the estimate at touchdown (the last
+    entry into rest, else the last estimate): real flights have this one only.
+    rms_error: flight RMS estimation error per axis (m); inside_3sigma:
+    fraction of those samples with every axis within ±3σ.
     """
 
     duration: float
@@ -143,6 +145,14 @@ def _landing_error(position: FloatArray, target: FloatArray) -> tuple[float, flo
     return float(dx), float(dy), float(np.hypot(dx, dy))
 
 
+def _touchdown_estimate_index(log: FlightLog) -> int:
+    """Index of the last estimate at or before the last entry into rest (else the last one)."""
+    landings = [tr.t for tr in log.transitions if tr.target == FlightState.REST.value]
+    if not landings:
+        return len(log.estimates) - 1
+    return max(0, int(np.searchsorted(log.estimates.t, landings[-1], side="right")) - 1)
+
+
 def summarize(log: FlightLog) -> FlightSummary:
     """The numbers of the report's summary table."""
     target = landmark_position(log)
@@ -154,7 +164,8 @@ def summarize(log: FlightLog) -> FlightSummary:
             landing_error = _landing_error(log.truth["position"][-1], target)
     estimated_landing_error = None
     if len(log.estimates):
-        estimated_landing_error = _landing_error(log.estimates["position"][-1], target)
+        index = _touchdown_estimate_index(log)
+        estimated_landing_error = _landing_error(log.estimates["position"][index], target)
     rms_error = inside_3sigma = None
     errors = estimation_errors(log)
     if errors is not None:
@@ -198,7 +209,7 @@ def summary_rows(summary: FlightSummary) -> list[tuple[str, str]]:
         rows.append(("landing error (truth)", "— (no ground truth: a real flight)"))
     if summary.estimated_landing_error is not None:
         rows += [
-            (f"end position error {label} (estimate)", _metres(value))
+            (f"landing error {label} (estimate)", _metres(value))
             for label, value in zip(labels, summary.estimated_landing_error, strict=True)
         ]
     if summary.rms_error is not None:
