@@ -175,6 +175,8 @@ def test_unreadable_ground_image_names_the_file(tmp_path: Path) -> None:
         ({"markers": [{"image": "m.png", "size_m": 0.1, "on": "platform"}]}, "no 'platform'"),
         ({"markers": [{"image": "m.png", "size_m": 0.1, "colour": "red"}]}, "unknown key"),
         ({"platform": {"motion": {"kind": "teleport"}}}, "motion"),
+        ({"ground": {"extent_m": 100.0}}, "resolution_m"),
+        ({"platform": {"size_m": [30.0, 1.0], "texture": "procedural"}}, "texels"),
     ],
 )
 def test_invalid_world_configs_are_one_line_config_errors(data: dict, message: str) -> None:

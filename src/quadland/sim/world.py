@@ -40,10 +40,22 @@ logger = logging.getLogger(__name__)
 #: Side in pixels of the image requested from ``quadland.markers.marker_image``.
 MARKER_DESIGN_PIXELS = 600
 
+#: Largest side of a procedural ground texture, texels (8192² is 64 MB).
+MAX_PROCEDURAL_SIDE_PX = 8192
+
 #: Texel size of a procedural platform texture, m.
 PLATFORM_RESOLUTION_M = 0.002
 
 Vector2 = tuple[float, float]
+
+
+def _check_procedural_side(size_m: float, resolution_m: float, remedy: str) -> None:
+    side = size_m / resolution_m
+    if side > MAX_PROCEDURAL_SIDE_PX:
+        raise ValueError(
+            f"a procedural texture {size_m} m wide at {resolution_m} m per texel is "
+            f"{side:.0f} texels, more than {MAX_PROCEDURAL_SIDE_PX}; {remedy} or make it smaller"
+        )
 
 
 class GroundConfig(StrictModel):
@@ -60,6 +72,12 @@ class GroundConfig(StrictModel):
     extent_m: PositiveFloat = 8.0
     resolution_m: PositiveFloat = DEFAULT_GROUND_RESOLUTION_M
     seed: int = 0
+
+    @model_validator(mode="after")
+    def _texture_fits_in_memory(self) -> GroundConfig:
+        if self.texture == "procedural":
+            _check_procedural_side(self.extent_m, self.resolution_m, "increase 'resolution_m'")
+        return self
 
 
 class MarkerConfig(StrictModel):
@@ -128,6 +146,12 @@ class PlatformConfig(StrictModel):
     position_m: Vector2 = (0.0, 0.0)
     yaw_rad: float = 0.0
     motion: PlatformMotion = StaticMotion()
+
+    @model_validator(mode="after")
+    def _texture_fits_in_memory(self) -> PlatformConfig:
+        if self.texture == "procedural":
+            _check_procedural_side(max(self.size_m), PLATFORM_RESOLUTION_M, "use an image")
+        return self
 
 
 class WorldConfig(StrictModel):
