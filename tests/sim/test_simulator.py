@@ -138,3 +138,60 @@ def test_shipped_hover_holds_position_on_ground_truth() -> None:
     rms = np.sqrt(np.mean((positions - [0.0, 0.0, 0.75]) ** 2, axis=0))
     assert np.all(rms < 0.02), rms
     assert len(sink.commands) == 601  # the 100 Hz controller over 6 s
+
+
+STATIC = {"kind": "kinematic", "trajectory": "static", "position_m": [0.0, 0.0, 0.8]}
+
+
+def test_faults_camera_dropout_and_latency_spike() -> None:
+    sink = run(scenario(
+        duration_s=1.0, source=STATIC,
+        faults=[{"kind": "camera_dropout", "start_s": 0.2, "end_s": 0.4},
+                {"kind": "latency_spike", "start_s": 0.6, "end_s": 0.8, "extra_latency_s": 0.25}],
+    ))  # fmt: skip
+    for image, record in sink.frames:
+        assert (image is None) == (0.2 <= record.t < 0.4)
+        delay = record.t_delivered - record.t
+        expected = 0.005 + (0.25 if 0.6 <= record.t < 0.8 else 0.0)
+        assert delay == pytest.approx(expected, abs=1.1e-3)
+
+
+def test_fault_landmark_hidden_renders_the_world_without_it() -> None:
+    hidden = run(scenario(
+        duration_s=0.5, source=STATIC,
+        faults=[{"kind": "landmark_hidden", "start_s": 0.2, "marker": 0}],
+    ))  # fmt: skip
+    bare = run(scenario(duration_s=0.5, source=STATIC, world={"markers": []}))
+    for (image, record), (bare_image, _) in zip(hidden.frames, bare.frames, strict=True):
+        same_as_bare = np.array_equal(image, bare_image)
+        assert same_as_bare == (record.t >= 0.2)
+
+
+def test_fault_imu_bias_step_adds_exactly_the_bias() -> None:
+    bias = {"kind": "imu_bias_step", "start_s": 0.5, "accel_mps2": [0.3, 0.0, -0.1],
+            "gyro_radps": [0.0, 0.02, 0.0]}  # fmt: skip
+    clean = run(scenario(duration_s=1.0, source=STATIC))
+    biased = run(scenario(duration_s=1.0, source=STATIC, faults=[bias]))
+    for a, b in zip(clean.imu, biased.imu, strict=True):
+        step = np.array([0.3, 0.0, -0.1]) if a.t >= 0.5 else np.zeros(3)
+        np.testing.assert_allclose(b.accel - a.accel, step, atol=1e-12)
+
+
+def test_fault_wind_gust_pushes_the_vehicle() -> None:
+    hover = {"kind": "commands", "commands": [{"t_s": 0.0, "thrust_hover_fraction": 1.0}]}
+    common = {"duration_s": 2.0, "initial": {"position_m": [0.0, 0.0, 1.0]}, "source": hover,
+              "sensors": {"camera": {"enabled": False}}}  # fmt: skip
+    calm = run(scenario(**common))
+    gusty = run(scenario(**common, faults=[
+        {"kind": "wind_gust", "start_s": 0.5, "end_s": 1.5, "velocity_mps": [3.0, 0.0, 0.0]}]))
+    assert gusty.truths[-1].position[0] > calm.truths[-1].position[0] + 0.01
+    assert abs(gusty.truths[-1].position[1] - calm.truths[-1].position[1]) < 1e-6
+
+
+def test_fault_with_reversed_span_is_refused() -> None:
+    from quadland.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="end_s"):
+        scenario(faults=[{"kind": "camera_dropout", "start_s": 2.0, "end_s": 1.0}])
+    with pytest.raises(ConfigError, match="names marker 3"):
+        scenario(faults=[{"kind": "landmark_hidden", "start_s": 0.0, "marker": 3}])

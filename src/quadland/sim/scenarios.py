@@ -159,8 +159,68 @@ Source = Annotated[
 ]
 
 
+class _TimedFault(StrictModel):
+    start_s: float = Field(ge=0, description="When the fault begins, s.")
+    end_s: float = Field(float("inf"), description="When it ends, s (default: never).")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> _TimedFault:
+        if self.end_s <= self.start_s:
+            raise ValueError(f"end_s ({self.end_s}) must come after start_s ({self.start_s})")
+        return self
+
+    def active(self, t: float) -> bool:
+        return self.start_s <= t < self.end_s
+
+
+class CameraDropout(_TimedFault):
+    """No frame at all reaches the pipeline (a video link lost)."""
+
+    kind: Literal["camera_dropout"]
+
+
+class LandmarkHidden(_TimedFault):
+    """A marker disappears from the images (covered, out of light)."""
+
+    kind: Literal["landmark_hidden"]
+    marker: int = Field(0, ge=0, description="Index of the marker in world.markers.")
+
+
+class ImuBiasStep(_TimedFault):
+    """A sudden bias on the IMU (a knock, a temperature jump)."""
+
+    kind: Literal["imu_bias_step"]
+    accel_mps2: Vector3 = (0.0, 0.0, 0.0)
+    gyro_radps: Vector3 = (0.0, 0.0, 0.0)
+
+
+class LatencySpike(_TimedFault):
+    """Frames arrive late (a busy companion computer, a congested link)."""
+
+    kind: Literal["latency_spike"]
+    extra_latency_s: float = Field(gt=0, le=5)
+
+
+class WindGust(_TimedFault):
+    """A gust added to the scenario's wind."""
+
+    kind: Literal["wind_gust"]
+    velocity_mps: Vector3
+
+
+Fault = Annotated[
+    CameraDropout | LandmarkHidden | ImuBiasStep | LatencySpike | WindGust,
+    Field(discriminator="kind"),
+]
+
+
 class Scenario(StrictModel):
-    """One simulated run."""
+    """One simulated run.
+
+    ``faults``: timed failures injected into the run (camera dropout, a hidden
+    landmark, an IMU bias step, latency spikes, a wind gust); decoy markers
+    are simply more ``world.markers``.
+    """
 
     name: str = "scenario"
     description: str = ""
@@ -172,6 +232,7 @@ class Scenario(StrictModel):
     initial: InitialState = Field(default_factory=InitialState)
     sensors: SensorsConfig = Field(default_factory=SensorsConfig)
     wind: WindConfig = Field(default_factory=WindConfig)
+    faults: list[Fault] = Field(default_factory=list)
     source: Source
 
     @model_validator(mode="after")
@@ -182,6 +243,16 @@ class Scenario(StrictModel):
                 f"physics_rate_hz ({self.physics_rate_hz:g}) must be a whole multiple of "
                 f"sensors.imu.rate_hz ({self.sensors.imu.rate_hz:g})"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _faults_name_markers(self) -> Scenario:
+        for fault in self.faults:
+            if isinstance(fault, LandmarkHidden) and fault.marker >= len(self.world.markers):
+                raise ValueError(
+                    f"fault landmark_hidden names marker {fault.marker}, but the world has "
+                    f"{len(self.world.markers)}"
+                )
         return self
 
 

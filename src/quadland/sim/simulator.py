@@ -35,10 +35,15 @@ from quadland.sim.imu import Imu
 from quadland.sim.recording import FrameRecord
 from quadland.sim.render import Renderer
 from quadland.sim.scenarios import (
+    CameraDropout,
     CommandsSource,
+    ImuBiasStep,
     KinematicSource,
+    LandmarkHidden,
+    LatencySpike,
     Scenario,
     SetpointsSource,
+    WindGust,
     scenario_camera,
 )
 from quadland.sim.trajectories import (
@@ -171,6 +176,25 @@ def build_pilot(scenario: Scenario, hover_thrust: float) -> Pilot | None:
     return None
 
 
+class GustyWind:
+    """The scenario's wind plus the gusts of its ``wind_gust`` faults."""
+
+    def __init__(self, wind: Wind, gusts: list[WindGust]) -> None:
+        self.wind = wind
+        self.gusts = gusts
+
+    def velocity_components(self, t: float) -> tuple[float, float, float]:
+        vx, vy, vz = self.wind.velocity_components(t)
+        for gust in self.gusts:
+            if gust.active(t):
+                gx, gy, gz = gust.velocity_mps
+                vx, vy, vz = vx + gx, vy + gy, vz + gz
+        return vx, vy, vz
+
+    def velocity(self, t: float) -> FloatArray:
+        return np.array(self.velocity_components(t))
+
+
 class Simulator:
     """One scenario, ready to run."""
 
@@ -195,12 +219,15 @@ class Simulator:
             )
             self.pilot: Pilot | None = None
         else:
-            wind = Wind(scenario.wind, wind_rng)
+            wind: Wind | GustyWind = Wind(scenario.wind, wind_rng)
+            gusts = [fault for fault in scenario.faults if isinstance(fault, WindGust)]
+            if gusts:
+                wind = GustyWind(wind, gusts)
             quadrotor = Quadrotor(
                 scenario.vehicle,
                 position=np.array(scenario.initial.position_m, dtype=float),
                 rotation=euler_to_matrix(0.0, 0.0, scenario.initial.yaw_rad),
-                wind=wind,
+                wind=wind,  # type: ignore[arg-type]  (same interface)
             )
             self.vehicle = DynamicVehicle(quadrotor)
             self.pilot = build_pilot(scenario, quadrotor.hover_thrust)
@@ -219,6 +246,9 @@ class Simulator:
         self._gyro_sum, self._gyro_count = np.zeros(3), 0
         self._attitude: Attitude | None = None
         self.imu_samples = self.frames_exposed = self.frames_dropped = 0
+        self._base_dir = base_dir
+        # Renderers without the hidden markers, made when a landmark_hidden fault starts.
+        self._renderers_hiding: dict[frozenset[int], Renderer] = {}
 
     def camera_pose(self, truth: GroundTruth) -> tuple[FloatArray, FloatArray]:
         """(R_WC, p_WC) of the camera for a body state."""
@@ -294,6 +324,13 @@ class Simulator:
 
     def _sample_imu(self, truth: GroundTruth, t: float, sink: SimulationSink | None) -> None:
         sample = self.imu.sample(truth, self.vehicle.specific_force_body(t), t)
+        for fault in self.scenario.faults:
+            if isinstance(fault, ImuBiasStep) and fault.active(t):
+                sample = ImuSample(
+                    sample.t,
+                    sample.gyro + np.array(fault.gyro_radps),
+                    sample.accel + np.array(fault.accel_mps2),
+                )
         self._attitude = self.imu.attitude(truth, t)
         self._gyro_sum += sample.gyro
         self._gyro_count += 1
@@ -303,6 +340,20 @@ class Simulator:
             range_sample = self.imu.range(truth, t)
             if range_sample is not None:
                 sink.on_range(range_sample)
+
+    def _renderer_hiding(self, hidden: frozenset[int]) -> Renderer:
+        """A renderer of this world without the markers in ``hidden`` (made once)."""
+        if hidden not in self._renderers_hiding:
+            assert self.renderer is not None
+            world = self.scenario.world
+            kept = [m for i, m in enumerate(world.markers) if i not in hidden]
+            self._renderers_hiding[hidden] = Renderer(
+                self.camera,
+                World(world.model_copy(update={"markers": kept}), self._base_dir),
+                self.renderer.config,
+                seed=self.renderer.seed,
+            )
+        return self._renderers_hiding[hidden]
 
     def _expose(self, truth: GroundTruth, t: float, sink: SimulationSink | None) -> None:
         """Collect the truth over the current exposure; render the frame at its end."""
@@ -321,8 +372,14 @@ class Simulator:
         # truth is exact for it.
         mid_truth = in_exposure[len(in_exposure) // 2]
         self.frames_exposed += 1
-        dropped = bool(self._drop_rng.random() < camera_config.drop_probability)
+        faults = [fault for fault in self.scenario.faults if fault.active(mid_truth.t)]
+        dropped = bool(self._drop_rng.random() < camera_config.drop_probability) or any(
+            isinstance(fault, CameraDropout) for fault in faults
+        )
         self.frames_dropped += dropped
+        hidden = frozenset(f.marker for f in faults if isinstance(f, LandmarkHidden))
+        renderer = self._renderer_hiding(hidden) if hidden else self.renderer
+        extra_latency = sum(f.extra_latency_s for f in faults if isinstance(f, LatencySpike))
         image = None
         if not dropped:
             # The physics samples nearest to the renderer's blur sample times.
@@ -330,11 +387,11 @@ class Simulator:
             wanted = self.renderer.config.exposure_times(mid_truth.t)
             nearest = np.abs(times[None, :] - wanted[:, None]).argmin(axis=1)
             poses = [self.camera_pose(in_exposure[i]) for i in nearest]
-            image = self.renderer.render(poses, mid_truth.t)
+            image = renderer.render(poses, mid_truth.t)
         if sink is not None:
             sink.on_frame(image, FrameRecord(
                 t=mid_truth.t,
-                t_delivered=t + camera_config.latency_s,
+                t_delivered=t + camera_config.latency_s + extra_latency,
                 attitude=self._attitude,
                 mean_gyro=self._gyro_sum / max(self._gyro_count, 1),
                 camera_height=float(self.camera_pose(mid_truth)[1][2]),
