@@ -18,6 +18,7 @@ from quadland.geometry import FloatArray
 from quadland.report.summary import (
     EstimationErrors,
     StateInterval,
+    in_flight,
     landmark_position,
     position_sigma,
     state_intervals,
@@ -68,9 +69,9 @@ def _plot_fixes(ax: Axes, log: FlightLog, column: int | None, horizontal_axis: s
             continue
         position = fixes["position"][chosen]
         if horizontal_axis == "t":
-            ax.plot(fixes.t[chosen], position[:, column], style, markersize=4, label=label)
+            ax.plot(fixes.t[chosen], position[:, column], style, markersize=3, label=label)
         else:
-            ax.plot(position[:, 0], position[:, 1], style, markersize=4, label=label)
+            ax.plot(position[:, 0], position[:, 1], style, markersize=3, label=label)
 
 
 def trajectory_figure(log: FlightLog) -> Figure:
@@ -81,8 +82,10 @@ def trajectory_figure(log: FlightLog) -> Figure:
 
     estimates = log.estimates
     position = estimates["position"]
-    ax.plot(position[:, 0], position[:, 1], color="tab:blue", label="estimate")
-    for index in _ellipse_indices(estimates.t):
+    ax.plot(position[:, 0], position[:, 1], color="tab:blue", label="estimate", zorder=3)
+    flying = in_flight(log, estimates.t)
+    for index in _ellipse_indices(estimates.t[flying]):
+        index = np.flatnonzero(flying)[index]
         covariance = estimates["covariance"][index, :2, :2]
         width, height, angle = covariance_ellipse(covariance)
         ellipse = Ellipse(
@@ -99,11 +102,30 @@ def trajectory_figure(log: FlightLog) -> Figure:
     _plot_fixes(ax, log, None, "xy")
     target = landmark_position(log)
     ax.plot(target[0], target[1], "m*", markersize=14, label="landmark")
-    ax.set_aspect("equal", adjustable="datalim")
+    paths = [position[flying, :2], log.truth["position"][:, :2], target[None, :2]]
+    _limit_to(ax, np.concatenate(paths))
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="best", fontsize="small")
     return figure
+
+
+def _limit_to(ax: Axes, points: FloatArray, margin: float = 0.15) -> None:
+    """Axis limits around the (N, 2) points (so big ellipses or bands do not squash them)."""
+    points = points[np.isfinite(points).all(axis=1)]
+    if not len(points):
+        return
+    low, high = points.min(axis=0), points.max(axis=0)
+    pad = margin * max(float((high - low).max()), 0.1)
+    ax.set_xlim(low[0] - pad, high[0] + pad)
+    ax.set_ylim(low[1] - pad, high[1] + pad)
+
+
+def _robust_extent(values: FloatArray) -> float:
+    """1.5 × the 99th percentile of |values| (a y half-range that ignores a few spikes)."""
+    finite = np.abs(values[np.isfinite(values)])
+    return 1.5 * float(np.percentile(finite, 99)) if len(finite) else 0.0
 
 
 def _shade_states(ax: Axes, intervals: list[StateInterval]) -> None:
@@ -129,23 +151,21 @@ def height_figure(log: FlightLog) -> Figure:
     estimates = log.estimates
     z = estimates["position"][:, 2]
     bound = SIGMA_BOUND * position_sigma(log.estimates["covariance"])[:, 2]
-    ax.plot(estimates.t, z, color="tab:blue", label="estimate")
+    ax.plot(estimates.t, z, color="tab:blue", label="estimate", zorder=3)
     ax.fill_between(estimates.t, z - bound, z + bound, color="tab:blue", alpha=0.2, label="±3σ")
+    truth_z = log.truth["position"][:, 2]
     if log.has_truth:
-        ax.plot(log.truth.t, log.truth["position"][:, 2], "k", linewidth=1.0, label="truth")
+        ax.plot(log.truth.t, truth_z, "k", linewidth=1.0, label="truth", zorder=4)
     _plot_fixes(ax, log, 2, "t")
+    heights = np.concatenate([z, truth_z, log.fixes["position"][:, 2]])
+    heights = heights[np.isfinite(heights)]
+    if len(heights):
+        pad = 0.15 * max(float(heights.max() - heights.min()), 0.1)
+        ax.set_ylim(heights.min() - pad, heights.max() + pad)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("z (m)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     return figure
-
-
-def _airborne_limits(values: FloatArray, airborne: np.ndarray) -> tuple[float, float] | None:
-    """y limits showing the airborne samples (values: (N, k)); None if it never flew."""
-    if not airborne.any():
-        return None
-    extent = 1.2 * float(np.nanmax(np.abs(values[airborne]))) or 1e-3
-    return -extent, extent
 
 
 def error_figure(errors: EstimationErrors) -> Figure:
@@ -161,9 +181,10 @@ def error_figure(errors: EstimationErrors) -> Figure:
         ax.plot(errors.t, errors.error[:, axis], color="tab:red", label="estimate − truth")
         ax.plot(errors.t, bound, "k--", linewidth=0.8, label="±3σ")
         ax.plot(errors.t, -bound, "k--", linewidth=0.8)
-        limits = _airborne_limits(np.column_stack([errors.error[:, axis], bound]), errors.airborne)
-        if limits is not None:
-            ax.set_ylim(*limits)
+        if errors.airborne.any():
+            values = np.concatenate([errors.error[errors.airborne, axis], bound[errors.airborne]])
+            extent = _robust_extent(values) or 1e-3
+            ax.set_ylim(-extent, extent)
         ax.set_ylabel(f"error {AXES[axis]} (m)")
     figure.axes[0].legend(loc="upper right", fontsize="small")
     figure.axes[-1].set_xlabel("t (s)")
@@ -177,6 +198,9 @@ def uncertainty_figure(log: FlightLog) -> Figure:
     sigma = position_sigma(log.estimates["covariance"])
     for axis in range(3):
         ax.plot(log.estimates.t, sigma[:, axis], label=f"σ{AXES[axis]}")
+    flying = in_flight(log, log.estimates.t)
+    if flying.any():
+        ax.set_ylim(0.0, _robust_extent(sigma[flying]) or 1e-3)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("σ (m)")
     ax.legend(loc="upper left", fontsize="small")

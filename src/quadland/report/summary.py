@@ -100,6 +100,20 @@ def state_intervals(log: FlightLog) -> list[StateInterval]:
     return [interval for interval in intervals if interval.end > interval.start]
 
 
+def in_flight(log: FlightLog, times: FloatArray) -> np.ndarray:
+    """Whether the supervisor was in an airborne state at each time (all True without states).
+
+    States this version does not know (a newer log) count as airborne.
+    """
+    flying = np.ones(len(times), bool)
+    known = {state.value: state for state in FlightState}
+    for interval in state_intervals(log):
+        state = known.get(interval.state)
+        if state is not None and not state.airborne:
+            flying[(times >= interval.start) & (times < interval.end)] = False
+    return flying
+
+
 def time_in_state(intervals: list[StateInterval]) -> dict[str, float]:
     """Total time per state (s), in order of first visit."""
     totals: dict[str, float] = {}
