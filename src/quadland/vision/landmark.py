@@ -216,7 +216,7 @@ class _TrackState:
 
 #: Side of the grid on which the marker pattern is checked, and the share of
 #: its points that must be in view.
-_VERIFY_GRID = 24
+_VERIFY_GRID = 16
 _MIN_VERIFIED_FRACTION = 0.8
 
 
@@ -283,7 +283,7 @@ class LandmarkDetector:
         search, tracked = (10, 8) if self.uses_imu else (8, 7)
         self._search_score = self.config.search_score or search
         # Without de-rotation the pattern is checked through an unmodelled tilt.
-        self._min_correlation = self.config.min_correlation or (0.85 if self.uses_imu else 0.8)
+        self._min_correlation = self.config.min_correlation or (0.85 if self.uses_imu else 0.83)
         # A nested level's key dots must be resolved to tell the levels apart.
         self._min_area_px = max(
             self.config.min_contour_area_px,
