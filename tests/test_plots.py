@@ -16,6 +16,7 @@ from quadland.geometry import euler_to_matrix
 from quadland.messages import Attitude, GroundTruth, LandmarkFix, StateEstimate
 from quadland.report import summarize, write_report
 from quadland.report.figures import covariance_ellipse
+from quadland.report.summary import in_flight
 
 RATE = 100.0
 TIMES = np.arange(2000) / RATE  # 0 … 19.99 s
@@ -100,7 +101,8 @@ def expected_inside_3sigma() -> float:
 
 
 def test_summary_numbers(log_path: Path) -> None:
-    summary = summarize(read_flight_log(log_path))
+    log = read_flight_log(log_path)
+    summary = summarize(log)
     np.testing.assert_allclose(summary.rms_error, np.abs(FLIGHT_ERROR), rtol=1e-9)
     dx, dy = LANDED_AT[:2] - LANDMARK[:2]
     np.testing.assert_allclose(summary.landing_error, (dx, dy, np.hypot(dx, dy)), atol=1e-12)
@@ -114,6 +116,8 @@ def test_summary_numbers(log_path: Path) -> None:
         assert summary.time_in_state[state] == pytest.approx(seconds, abs=1e-9)
     assert (summary.fixes_accepted, summary.fixes_rejected) == (N_ACCEPTED, N_REJECTED)
     assert summary.duration == pytest.approx(19.99)
+    flying = in_flight(log, np.array([0.2, 1.0, 10.0, 18.4, 19.0]))
+    assert list(flying) == [False, True, True, True, False]  # rest is on the ground
 
 
 def test_report_files_and_html_numbers(log_path: Path, tmp_path: Path) -> None:

@@ -68,7 +68,7 @@ from scipy.spatial.transform import Rotation
 from quadland import __version__
 from quadland.config import StrictModel
 from quadland.errors import InputDataError, QuadlandError
-from quadland.geometry import FloatArray, matrix_to_euler
+from quadland.geometry import FloatArray
 from quadland.messages import (
     Attitude,
     AttitudeThrustCommand,
@@ -684,19 +684,21 @@ class FlightLogWriter:
         self._write_own("/supervisor/state", values)
 
     def on_truth(self, truth: GroundTruth) -> None:
+        # A simulator's R_WB is orthonormal: skip scipy's costly re-orthonormalisation.
+        rotation = Rotation.from_matrix(truth.rotation, assume_valid=True)
+        yaw, pitch, roll = rotation.as_euler("ZYX")  # the convention of geometry.matrix_to_euler
         values = {
             "t": truth.t,
             "position": truth.position,
             "velocity": truth.velocity,
             "acceleration": truth.acceleration,
             "rotation": truth.rotation,
-            "attitude": matrix_to_euler(truth.rotation),
+            "attitude": (roll, pitch, yaw),
             "angular_velocity": truth.angular_velocity,
             "on_ground": truth.on_ground,
         }
         self._write_own("/ground_truth", values)
         if self._pose_due("/ground_truth/pose", truth.t):
-            rotation = Rotation.from_matrix(truth.rotation)
             self._write_pose(
                 "/ground_truth/pose", TRUTH_BODY_FRAME, truth.t, truth.position, rotation
             )
