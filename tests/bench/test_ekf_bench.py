@@ -14,6 +14,7 @@ from quadland.bench.ekf import (
     SyntheticSensors,
     run,
     run_variants,
+    simulate_imu,
     with_false_fixes,
     with_fix_latency,
 )
@@ -69,8 +70,8 @@ def test_tag_is_in_view_over_the_origin_only():
 
 def test_synthetic_fixes_follow_the_truth_with_their_reported_noise():
     sensors, trajectory = SyntheticSensors(), SquareLapTrajectory(hover_before=30.0)
-    truth = [trajectory.ground_truth(t) for t in np.arange(0.0, 20.0, 0.002)]
-    measurements = sensors.measurements(truth, np.random.default_rng(0))
+    truth, imu = simulate_imu(trajectory, np.random.default_rng(0), duration=20.0)
+    measurements = sensors.measurements(truth, imu, np.random.default_rng(0))
     fixes = [m.message for m in measurements if isinstance(m.message, LandmarkFix)]
     flows = [m.message for m in measurements if isinstance(m.message, FlowVelocity)]
     assert 0.9 * 190 < len(fixes) <= 200 and len(flows) == 600
@@ -95,9 +96,8 @@ def test_variants_change_only_the_landmark_fixes():
 
 
 def test_rendered_perception_gives_late_fixes_and_flow_near_the_truth():
-    trajectory = SquareLapTrajectory(hover_before=30.0)
-    truth = [trajectory.ground_truth(t) for t in np.arange(0.0, 1.5, 0.002)]
-    measurements = RenderedPerception().measurements(truth, np.random.default_rng(0))
+    truth, imu = simulate_imu(SquareLapTrajectory(), np.random.default_rng(0), duration=1.5)
+    measurements = RenderedPerception().measurements(truth, imu, np.random.default_rng(1))
     fixes = [m for m in measurements if isinstance(m.message, LandmarkFix)]
     flows = [m for m in measurements if isinstance(m.message, FlowVelocity)]
     assert len(fixes) >= 10 and len(flows) >= 35  # 10 Hz tags, 30 Hz flow from frame 2

@@ -313,3 +313,12 @@ def test_horizontal_flow_corrects_the_height_only_when_configured(corrects):
         assert ekf.state[2] - height < -0.02
     else:
         assert ekf.state[2] == pytest.approx(height, abs=1e-9)
+
+
+def test_reported_covariances_are_scaled_as_configured():
+    ekf = Ekf(EkfConfig(landmark_covariance_scale=4.0, flow_covariance_scale=9.0))
+    ekf.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, 0.0))
+    assert ekf.update(fix(0.0, [0.0, 0.0, 1.0], std=0.01)).noise[0, 0] == pytest.approx(4e-4)
+    np.testing.assert_allclose(ekf.covariance[:3, :3], np.eye(3) * 4e-4)
+    flow = FlowVelocity(0.0, None, np.zeros(3), np.eye(3) * 1e-4, 60, 50)
+    assert ekf.update(flow).noise[1, 1] == pytest.approx(9e-4)

@@ -44,6 +44,7 @@ from quadland.sim.trajectories import angular_velocity_body
 from quadland.sim.world import GroundConfig, MarkerConfig, World, WorldConfig
 from quadland.vision.apriltag import AprilTagDetector
 from quadland.vision.flow import FlowEstimator
+from quadland.vision.landmark import STRATEGY_DESIGNS, LandmarkConfig, LandmarkDetector
 
 GRAVITY = 9.81
 IMU_RATE_HZ = 500.0
@@ -178,13 +179,20 @@ class SensedMeasurement:
     delay: float
 
 
+ImuStream = Sequence[tuple[ImuSample, Attitude]]
+
+
 class MeasurementSource(Protocol):
-    """Makes the filter's aiding measurements for a run from its ground truth."""
+    """Makes the filter's aiding measurements for a run.
+
+    ``truth`` and ``imu`` (the simulated IMU's readings and autopilot
+    attitude) are sampled at the same instants, at the IMU rate.
+    """
 
     name: str
 
     def measurements(
-        self, truth: Sequence[GroundTruth], rng: np.random.Generator
+        self, truth: Sequence[GroundTruth], imu: ImuStream, rng: np.random.Generator
     ) -> list[SensedMeasurement]: ...
 
 
@@ -238,8 +246,9 @@ class SyntheticSensors:
         )
 
     def measurements(
-        self, truth: Sequence[GroundTruth], rng: np.random.Generator
+        self, truth: Sequence[GroundTruth], imu: ImuStream, rng: np.random.Generator
     ) -> list[SensedMeasurement]:
+        """Fixes and flow of the truth; the IMU stream is not needed."""
         times = np.array([sample.t for sample in truth])
         out: list[SensedMeasurement] = []
         for t in np.arange(0.0, times[-1], 1.0 / self.fix_rate_hz):
@@ -285,52 +294,65 @@ class RenderedPerception:
     """Landmark fixes and flow from the perception modules on rendered frames.
 
     The simulator's renderer draws the flight at ``frame_rate_hz`` (motion
-    blur over ``exposure_s``) over a procedural ground with the AprilTag
-    (``tag_size``) at the origin; :class:`~quadland.vision.flow.FlowEstimator`
-    runs on every frame (v/d: the height is left to the filter), with the
-    gyro averaged over the frame interval plus the simulated IMU's noise;
-    :class:`~quadland.vision.apriltag.AprilTagDetector` on every
-    ``fix_every``-th frame. A measurement reaches the filter after its
-    measured processing time plus ``transfer_delay`` (and, for flow, half a
-    frame interval: its time is the interval's middle).
+    blur over ``exposure_s``) over a procedural ground with the landmark of
+    ``strategy`` (``marker_size`` wide) at the origin.
+    :class:`~quadland.vision.flow.FlowEstimator` runs on every frame (v/d:
+    the height is left to the filter) with the IMU's gyro averaged over the
+    frame interval; the landmark detector (``"apriltag"``:
+    :class:`~quadland.vision.apriltag.AprilTagDetector`, otherwise a
+    :class:`~quadland.vision.landmark.LandmarkDetector` strategy, given the
+    autopilot's attitude) on every ``fix_every``-th frame. A measurement
+    reaches the filter after its measured processing time plus
+    ``transfer_delay`` (and, for flow, half a frame interval: its time is
+    the interval's middle).
     """
 
-    name: str = "rendered perception"
+    strategy: str = "apriltag"
     camera: CameraModel = field(default_factory=vrep_512)
-    tag_size: float = 0.08
+    marker_size: float = 0.08
     frame_rate_hz: float = 30.0
     exposure_s: float = 0.01
     fix_every: int = 3
     transfer_delay: float = 0.02
 
+    @property
+    def name(self) -> str:
+        return f"rendered perception ({self.strategy})"
+
+    def _detector(self) -> tuple[AprilTagDetector | LandmarkDetector, str]:
+        """The landmark detector and the marker design it looks for."""
+        if self.strategy == "apriltag":
+            return AprilTagDetector(self.camera, self.marker_size, quad_decimate=1.0), "apriltag"
+        config = LandmarkConfig(strategy=self.strategy, size_m=self.marker_size)
+        return LandmarkDetector(self.camera, config), STRATEGY_DESIGNS[self.strategy]
+
     def measurements(
-        self, truth: Sequence[GroundTruth], rng: np.random.Generator
+        self, truth: Sequence[GroundTruth], imu: ImuStream, rng: np.random.Generator
     ) -> list[SensedMeasurement]:
         seed = int(rng.integers(2**31))
+        detector, design = self._detector()
         world = World(
             WorldConfig(
                 ground=GroundConfig(seed=seed),
-                markers=(MarkerConfig(design="apriltag", size_m=self.tag_size),),
+                markers=(MarkerConfig(design=design, size_m=self.marker_size),),
             )
         )
         render_config = RenderConfig(exposure_s=self.exposure_s, blur_samples=2)
         renderer = Renderer(self.camera, world, render_config, seed=seed)
         flow = FlowEstimator(self.camera)
-        tags = AprilTagDetector(self.camera, self.tag_size, quad_decimate=1.0)
         times = np.array([sample.t for sample in truth])
-        rates = np.array([sample.angular_velocity for sample in truth])
-        gyro_std = ImuConfig().gyro_noise_density * math.sqrt(self.frame_rate_hz)
+        gyro_readings = np.array([sample.gyro for sample, _ in imu])
         interval = 1.0 / self.frame_rate_hz
         out: list[SensedMeasurement] = []
         threads = cv2.getNumThreads()
         cv2.setNumThreads(1)
         try:
             for index, t in enumerate(np.arange(0.0, times[-1], interval)):
-                image = renderer.render(
-                    [self._camera_pose(truth, times, s) for s in render_config.exposure_times(t)], t
-                )
-                in_interval = (times > t - interval) & (times <= t)
-                gyro = rates[in_interval].mean(axis=0) + rng.normal(0.0, gyro_std, 3)
+                poses = [
+                    self._camera_pose(truth, times, s) for s in render_config.exposure_times(t)
+                ]
+                image = renderer.render(poses, t)
+                gyro = gyro_readings[(times > t - interval) & (times <= t)].mean(axis=0)
                 start = time.thread_time()
                 velocity = flow.process(t, image, gyro)
                 if isinstance(velocity, FlowVelocity):
@@ -338,8 +360,9 @@ class RenderedPerception:
                     out.append(SensedMeasurement(velocity, delay))
                 if index % self.fix_every:
                     continue
+                _, attitude = imu[min(int(np.searchsorted(times, t)), len(imu) - 1)]
                 start = time.thread_time()
-                detection = tags.process(image, t)
+                detection = detector.process(image, t, attitude)
                 if detection.fix is not None:
                     delay = time.thread_time() - start + self.transfer_delay
                     out.append(SensedMeasurement(detection.fix, delay))
@@ -472,12 +495,16 @@ def bench_imu_config() -> ImuConfig:
 
 
 def simulate_imu(
-    trajectory: SquareLapTrajectory, rng: np.random.Generator
+    trajectory: SquareLapTrajectory, rng: np.random.Generator, duration: float | None = None
 ) -> tuple[list[GroundTruth], list[tuple[ImuSample, Attitude]]]:
-    """Truth at every IMU sample and the simulated IMU's readings and attitude there."""
+    """Truth at every IMU sample and the simulated IMU's readings and attitude there.
+
+    ``duration``: how much of the trajectory, s (all of it by default).
+    """
     imu = Imu(bench_imu_config(), rng)
     truth, readings = [], []
-    for k in range(int(trajectory.duration * IMU_RATE_HZ) + 1):
+    duration = trajectory.duration if duration is None else duration
+    for k in range(int(duration * IMU_RATE_HZ) + 1):
         t = k / IMU_RATE_HZ
         state = trajectory.ground_truth(t)
         force = state.rotation.T @ (state.acceleration + np.array([0.0, 0.0, GRAVITY]))
@@ -486,7 +513,7 @@ def simulate_imu(
     return truth, readings
 
 
-#: Figures of the rendered-perception run that ``full`` adds, as ``perception.<name>``.
+#: Figures of the rendered-perception runs that ``full`` adds, as ``perception.<strategy>.<name>``.
 PERCEPTION_METRICS = (
     "rms_x_m",
     "rms_y_m",
@@ -497,16 +524,21 @@ PERCEPTION_METRICS = (
     "fixes.error_rms_m",
     "fixes.rejected_fraction",
 )
+#: The landmark strategies of those runs: the thesis' AprilTag, and the proposed marker.
+PERCEPTION_STRATEGIES = ("apriltag", "proposed_imu")
+#: FlowEstimator reports σ of v/d about 3× below its error on these renders (measured:
+#: 0.0023–0.003 1/s horizontal against 0.0008 reported), so its covariance is scaled by 3².
+PERCEPTION_FLOW_COVARIANCE_SCALE = 9.0
 
 
 def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
     """The §6.2.1.3 run and its variants with synthetic sensors.
 
-    ``full`` averages five seeds and adds the run with the perception
-    modules on rendered frames (``perception.*``, about a minute more).
+    ``full`` averages five seeds and adds the runs with the perception
+    modules on rendered frames (``perception.*``, about a minute each).
     """
     seeds = list(range(seed, seed + (5 if full else 1)))
-    steps = len(seeds) + int(full)
+    steps = len(seeds) + (len(PERCEPTION_STRATEGIES) if full else 0)
     per_seed = []
     for done, one_seed in enumerate(seeds):
         per_seed.append(run_variants(one_seed, SyntheticSensors(), SquareLapTrajectory()))
@@ -526,14 +558,24 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
         "seeds": ", ".join(str(s) for s in seeds),
     }
     if full:
-        perception = run_variants(seed, RenderedPerception(), SquareLapTrajectory())
-        metrics.update({f"perception.{name}": perception[name] for name in PERCEPTION_METRICS})
-        notes["perception"] = (
-            "perception.*: the same run with AprilTagDetector and FlowEstimator on "
-            f"rendered frames (seed {seed}); their figures include the modules' own errors"
+        perception_config = bench_ekf_config().model_copy(
+            update={"flow_covariance_scale": PERCEPTION_FLOW_COVARIANCE_SCALE}
         )
-        if progress is not None:
-            progress(steps, steps)
+        for done, strategy in enumerate(PERCEPTION_STRATEGIES):
+            source = RenderedPerception(strategy=strategy)
+            figures = run_variants(seed, source, SquareLapTrajectory(), perception_config)
+            metrics.update(
+                {f"perception.{strategy}.{name}": figures[name] for name in PERCEPTION_METRICS}
+            )
+            if progress is not None:
+                progress(len(seeds) + done + 1, steps)
+        notes["perception"] = (
+            "perception.<strategy>.*: the same run (seed "
+            f"{seed}) with FlowEstimator and the landmark detector on rendered frames, "
+            "0.08 m marker; their figures include the modules' own errors. The flow's "
+            f"reported covariance is scaled by {PERCEPTION_FLOW_COVARIANCE_SCALE:g}: its σ is "
+            "about 3× below the error measured against the truth on these frames"
+        )
     return BenchResult(
         suite="ekf",
         seed=seed,
@@ -555,16 +597,22 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
 
 
 def run_variants(
-    seed: int, source: MeasurementSource, trajectory: SquareLapTrajectory
+    seed: int,
+    source: MeasurementSource,
+    trajectory: SquareLapTrajectory,
+    config: EkfConfig | None = None,
 ) -> dict[str, float]:
-    """One seed: the base run and its latency and false-fix variants, as metrics."""
+    """One seed: the base run and its latency and false-fix variants, as metrics.
+
+    ``config``: the filter's (:func:`bench_ekf_config` by default).
+    """
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
     imu_rng, sensor_rng, latency_rng, false_rng = streams
     truth, imu = simulate_imu(trajectory, imu_rng)
     geometry = SyntheticSensors()
     visible = [geometry.tag_visible(state) for state in truth[::EVALUATE_EVERY]]
-    measurements = source.measurements(truth, sensor_rng)
-    config = bench_ekf_config()
+    measurements = source.measurements(truth, imu, sensor_rng)
+    config = config or bench_ekf_config()
     base = run_filter(config, truth, imu, measurements, visible)
     zero_latency = run_filter(
         config, truth, imu, with_fix_latency(measurements, 0.0, 0.0, latency_rng), visible

@@ -70,6 +70,12 @@ class EkfConfig(StrictModel):
     max_flow_height_relative_std: float = Field(
         0.5, gt=0.0, description="v/d flow is used only while σz/z is below this"
     )
+    landmark_covariance_scale: float = Field(
+        1.0, gt=0.0, description="factor on the covariance a landmark fix reports"
+    )
+    flow_covariance_scale: float = Field(
+        1.0, gt=0.0, description="factor on the covariance a flow measurement reports"
+    )
     range_std: float = Field(0.02, gt=0.0, description="σ of one range reading, m")
     flow_corrects_height: bool = Field(
         False,

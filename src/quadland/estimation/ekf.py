@@ -175,7 +175,6 @@ class Ekf:
         self._Q = np.zeros((STATE_DIM, STATE_DIM))
         self._q_dt = math.nan
         self._work = np.empty((STATE_DIM, STATE_DIM))
-        self._input_accel = np.zeros(3)
         self._input_attitude = (0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ state
@@ -263,7 +262,6 @@ class Ekf:
         del self._pending[:due]
         self._run_interval(index)
         self._t = imu.t
-        self._input_accel = accel
         self._input_attitude = attitude_input
 
     def update(self, measurement: Measurement) -> MeasurementRecord:
@@ -273,7 +271,7 @@ class Ekf:
         (non-finite values, wrong shapes, a covariance that is not positive
         definite); the state is then unchanged.
         """
-        record = _make_record(measurement, self.config.range_std)
+        record = _make_record(measurement, self.config)
         if self._history.count == 0 or record.t > self._t:
             bisect.insort_right(self._pending, record, key=_record_time)
             return record
@@ -576,8 +574,11 @@ def _checked_imu(imu: ImuSample, attitude: Attitude, previous_t: float) -> Float
     return accel
 
 
-def _make_record(measurement: Measurement, range_std: float) -> MeasurementRecord:
-    """Validate a measurement and turn it into a record (value and noise arrays)."""
+def _make_record(measurement: Measurement, config: EkfConfig) -> MeasurementRecord:
+    """Validate a measurement and turn it into a record (value and noise arrays).
+
+    The noise is the reported covariance times the configured scale.
+    """
     if isinstance(measurement, LandmarkFix):
         what = f"landmark fix at t={measurement.t} s"
         t = _checked_time(measurement.t, what)
@@ -586,19 +587,15 @@ def _make_record(measurement: Measurement, range_std: float) -> MeasurementRecor
         if measurement.of not in ("body", "camera"):
             raise EstimationInputError(f"{what}: 'of' is {measurement.of!r}; use body or camera")
         if measurement.yaw is None:
+            noise = _checked_covariance(covariance[:3, :3], 3, what)
             return MeasurementRecord(
-                "landmark",
-                t,
-                position,
-                _checked_covariance(covariance[:3, :3], 3, what),
-                measurement,
+                "landmark", t, position, noise * config.landmark_covariance_scale, measurement
             )
         if not math.isfinite(measurement.yaw):
             raise EstimationInputError(f"{what}: yaw is not finite; the fix was refused")
         value = np.append(position, measurement.yaw)
-        return MeasurementRecord(
-            "landmark", t, value, _checked_covariance(covariance, 4, what), measurement
-        )
+        noise = _checked_covariance(covariance, 4, what) * config.landmark_covariance_scale
+        return MeasurementRecord("landmark", t, value, noise, measurement)
     if isinstance(measurement, FlowVelocity):
         what = f"flow velocity at t={measurement.t} s"
         t = _checked_time(measurement.t, what)
@@ -608,9 +605,8 @@ def _make_record(measurement: Measurement, range_std: float) -> MeasurementRecor
             else measurement.velocity_over_height
         )
         value = _checked_array(observed, (3,), what)
-        return MeasurementRecord(
-            "flow", t, value, _checked_covariance(measurement.covariance, 3, what), measurement
-        )
+        noise = _checked_covariance(measurement.covariance, 3, what) * config.flow_covariance_scale
+        return MeasurementRecord("flow", t, value, noise, measurement)
     if isinstance(measurement, RangeSample):
         what = f"range sample at t={measurement.t} s"
         t = _checked_time(measurement.t, what)
@@ -620,7 +616,7 @@ def _make_record(measurement: Measurement, range_std: float) -> MeasurementRecor
                 f"{what}: distance {distance} m must be positive (NaN means out of range)"
             )
         return MeasurementRecord(
-            "range", t, np.array([distance]), np.array([[range_std**2]]), measurement
+            "range", t, np.array([distance]), np.array([[config.range_std**2]]), measurement
         )
     raise EstimationInputError(
         f"the EKF takes LandmarkFix, FlowVelocity or RangeSample, not {type(measurement).__name__}"
