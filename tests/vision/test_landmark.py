@@ -25,6 +25,7 @@ POSES = [
     (1.5, 25.0, 10.0, 170.0, 0.2, 0.1),
     (2.2, -10.0, -20.0, 45.0, -0.1, -0.3),
     (3.0, 8.0, 5.0, -150.0, 0.15, 0.0),
+    (0.6, 30.0, 0.0, 20.0, 0.0, 0.0),
 ]
 
 
@@ -190,3 +191,37 @@ def test_unknown_strategy_or_mismatched_design() -> None:
         make_detector(CAMERA, "proposed", 0.2, "sift")
     with pytest.raises(QuadlandError, match="design"):
         make_detector(CAMERA, "circle", 0.2, "proposed_imu")
+
+
+@pytest.fixture(scope="module")
+def simulator_renderer():
+    from quadland.sim.render import RenderConfig, Renderer
+    from quadland.sim.world import GroundConfig, MarkerConfig, World, WorldConfig
+
+    world = World(
+        WorldConfig(
+            ground=GroundConfig(seed=5), markers=[MarkerConfig(design="proposed", size_m=0.2)]
+        )
+    )
+    return Renderer(CAMERA, world, RenderConfig(), seed=5)
+
+
+@pytest.mark.parametrize("pose", [_in_view_poses()[k] for k in (0, 2, 3, 6)])
+def test_proposed_imu_on_simulator_frames(simulator_renderer, pose) -> None:
+    from quadland.geometry import camera_pose_in_world
+
+    height, roll, pitch, yaw, x, y = pose
+    attitude = (np.deg2rad(roll), np.deg2rad(pitch), np.deg2rad(yaw))
+    position = np.array([x, y, height])
+    camera_pose = camera_pose_in_world(
+        euler_to_matrix(*attitude), position, CAMERA.rotation_body_camera,
+        CAMERA.translation_body_camera,
+    )  # fmt: skip
+    image = simulator_renderer.render([camera_pose], 0.0)
+    detector = make_detector(CAMERA, "proposed", 0.2, "proposed_imu")
+    detection = detector.process(image, 0.0, attitude_message(0.0, attitude))
+    assert detection.fix is not None, detection.reason
+    error = detection.fix.position - position
+    assert np.all(np.abs(error[:2]) < 0.003 + 0.004 * height)
+    assert abs(error[2]) < 0.003 + 0.01 * height
+    assert np.rad2deg(abs(wrap_angle(detection.fix.yaw - attitude[2]))) < 1.5
