@@ -17,7 +17,6 @@ from quadland.geometry import camera_pose_in_world, euler_to_matrix
 from quadland.markers import marker_image
 from quadland.messages import Attitude
 
-
 _RAYS: dict[tuple, NDArray[np.float64]] = {}
 
 
