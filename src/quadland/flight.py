@@ -42,8 +42,8 @@ class FlightResult:
     first ground contact after take-off; estimation_rms_m: RMS of the
     estimate's position error per axis over the airborne control steps with
     a valid estimate; time_in_state_s: time per supervisor state;
-    onboard_cpu_fraction: CPU time of the onboard pipeline (its thread) per
-    simulated second.
+    onboard_cpu_fraction: CPU time of the onboard pipeline (its thread, less the
+    optional flight log) per simulated second.
     """
 
     landed: bool
@@ -201,5 +201,7 @@ def _score(
         sim_time_s=sim_time,
         wall_time_s=wall,
         cpu_time_s=cpu,
-        onboard_cpu_fraction=pipeline.stats.onboard_s / sim_time if sim_time > 0 else math.nan,
+        onboard_cpu_fraction=(
+            pipeline.stats.onboard_without_recording_s / sim_time if sim_time > 0 else math.nan
+        ),
     )

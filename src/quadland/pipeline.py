@@ -132,6 +132,30 @@ class PipelineStats:
     refused_inputs: int = 0
     perception_ms: list[float] = field(default_factory=list)
     onboard_s: float = 0.0
+    recording_s: float = 0.0
+
+    @property
+    def onboard_without_recording_s(self) -> float:
+        """Onboard CPU time less the flight recorder's (a log is optional onboard)."""
+        return self.onboard_s - self.recording_s
+
+
+class _TimedRecorder:
+    """Passes calls to a recorder, adding the CPU time they take to ``stats.recording_s``."""
+
+    def __init__(self, recorder: FlightRecorder, stats: PipelineStats) -> None:
+        self._recorder = recorder
+        self._stats = stats
+
+    def __getattr__(self, name: str) -> object:
+        method = getattr(self._recorder, name)
+
+        def timed(*args: object) -> None:
+            start = time.thread_time()
+            method(*args)
+            self._stats.recording_s += time.thread_time() - start
+
+        return timed
 
 
 class Pipeline:
@@ -154,8 +178,8 @@ class Pipeline:
         self.flow = FlowEstimator(camera, cfg.flow) if cfg.flow_enabled else None
         self.ekf = Ekf(cfg.ekf)
         self.supervisor = Supervisor(self.control_config, cfg.landing_site_m)
-        self.recorder = recorder
         self.stats = PipelineStats()
+        self.recorder = _TimedRecorder(recorder, self.stats) if recorder is not None else None
         self._attitude: Attitude | None = None
         self._imu: ImuSample | None = None
         self._imu_history: deque[ImuSample] = deque()

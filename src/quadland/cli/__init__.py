@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "quadland.cli.camera",
     "quadland.cli.sim",
     "quadland.cli.fly",
+    "quadland.cli.plot",
     "quadland.cli.marker",
     "quadland.cli.calibrate",
     "quadland.cli.companion",

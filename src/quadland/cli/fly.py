@@ -60,7 +60,12 @@ def _open_log(path: Path, scenario: object) -> object | None:
     except ImportError:
         return None
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"scenario": scenario.model_dump(mode="json")}  # type: ignore[attr-defined]
+    config = scenario.model_dump(mode="json")  # type: ignore[attr-defined]
+    pad = config["world"]["markers"][0] if config["world"]["markers"] else None
+    meta = {"scenario": config}
+    if pad is not None:
+        meta["landmark_position"] = [*pad["position_m"], 0.0]
+        meta["landmark_yaw"] = pad["yaw_rad"]
     return FlightLogWriter(path, meta)
 
 
