@@ -178,6 +178,27 @@ def test_covariance_matches_the_scatter_of_noisy_estimates() -> None:
     assert np.all(np.abs(np.mean(estimates, axis=0) - v) < 3 * scatter / np.sqrt(400) + 1e-4)
 
 
+def test_gyro_error_is_in_the_covariance() -> None:
+    """Exact flow, noisy gyro: the scatter is all from the gyro, and the covariance says so."""
+    rng = np.random.default_rng(17)
+    points = random_points(rng, 60)
+    v, w = np.array([0.2, 0.1, -0.2]), np.array([0.3, -0.2, 0.1])
+    flow = plane_flow(points, v, w, np.array([0.0, 0.1, 1.0]), 1.0)
+    sigma = 2e-3
+    estimates, covariances = [], []
+    for _ in range(400):
+        estimate = solve_continuous_homography(
+            points, flow, w + rng.normal(0, sigma, 3), angular_velocity_sigma=sigma
+        )
+        assert isinstance(estimate, HomographyEstimate)
+        estimates.append(estimate.velocity_over_distance)
+        covariances.append(estimate.covariance)
+    scatter = np.std(np.array(estimates) - v, axis=0)
+    predicted = np.sqrt(np.diag(np.mean(covariances, axis=0)))
+    np.testing.assert_allclose(predicted, scatter, rtol=0.15)
+    assert np.all(scatter > 1e-4)  # the gyro error does move the estimate
+
+
 def test_noise_floor_bounds_the_covariance_from_below() -> None:
     points = random_points(np.random.default_rng(8), 12)
     exact = solve_continuous_homography(points, np.zeros_like(points), np.zeros(3))

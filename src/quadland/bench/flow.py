@@ -12,13 +12,14 @@ over each frame interval plus white noise of the simulated IMU's density;
 the scale is the camera's true height, as in the thesis.
 
 Metrics (DESIGN.md §6): ``rms_vx_mps``, ``rms_vy_mps``, ``rms_vz_mps`` (body
-axes FLU: forward, lateral, vertical; the raw estimate, no low-pass),
-``ms_avg`` and ``ms_max`` (the processing thread's CPU time per frame,
-OpenCV limited to one thread, over all frames after the first, including
-re-detection; CPU time, so that other processes on a shared machine do not
-count: ``wall_ms_avg``/``wall_ms_max`` give the wall-clock figures of the
-same run), ``estimate_rate`` (frames
-with an estimate), and ``clutter.rms_ratio``: the RMS speed error with a
+axes FLU: forward, lateral, vertical; the raw estimate, no low-pass);
+``ms_avg`` and ``ms_max``: the processing thread's CPU time per frame,
+OpenCV limited to one thread, over all frames after the first, re-detection
+included (CPU time, so that other processes on a shared machine do not
+count; ``wall_ms_avg``/``wall_ms_max`` are the same run's wall-clock
+figures); ``estimate_rate``: frames with an estimate; ``nees_mean``: mean
+eᵀΣ⁻¹e of the velocity error under the reported covariance (3 when the
+covariance is right); ``clutter.rms_ratio``: the RMS speed error with a
 30 cm high box in view over the clean-scene RMS speed error.
 """
 
@@ -119,10 +120,11 @@ def clutter_box() -> PlatformConfig:
 
 @dataclass(frozen=True)
 class FlowRun:
-    """Velocity errors (N, 3) in {B}, m/s; processing CPU and wall times, ms; frames;
-    mean box coverage."""
+    """Velocity errors (N, 3) in {B}, m/s, and their eᵀΣ⁻¹e under the reported covariance;
+    processing CPU and wall times, ms; frames; mean box coverage."""
 
     errors: FloatArray
+    nees: FloatArray
     processing_ms: FloatArray
     wall_ms: FloatArray
     frames: int
@@ -186,7 +188,7 @@ def fly(
     rays = np.column_stack([rays, np.ones(len(rays))])[np.all(np.isfinite(rays), axis=1)]
     interval = 1.0 / FRAME_RATE_HZ
     frames = int(trajectory.duration * FRAME_RATE_HZ) + 1
-    errors, times, wall_times, fractions = [], [], [], []
+    errors, nees, times, wall_times, fractions = [], [], [], [], []
     previous_rotation: FloatArray | None = None
     for index in range(frames):
         t = index * interval
@@ -212,10 +214,12 @@ def fly(
             _, body_rotation = trajectory.pose(output.t)
             truth = body_rotation.T @ linear_velocity(trajectory, output.t)
             errors.append(output.velocity - truth)
+            nees.append(float(errors[-1] @ np.linalg.solve(output.covariance, errors[-1])))
         if progress is not None:
             progress(progress_offset + index + 1, progress_total)
     return FlowRun(
         errors=np.array(errors).reshape(-1, 3),
+        nees=np.array(nees),
         processing_ms=np.array(times),
         wall_ms=np.array(wall_times),
         frames=frames - 1,
@@ -256,6 +260,7 @@ def run_trajectory(
         "wall_ms_avg": float(np.mean(clean.wall_ms)),
         "wall_ms_max": float(np.max(clean.wall_ms)),
         "estimate_rate": clean.estimates / clean.frames,
+        "nees_mean": float(np.mean(clean.nees)),
         "clutter.rms_ratio": clutter.rms_speed_error() / clean.rms_speed_error(),
         "clutter.estimate_rate": clutter.estimates / clutter.frames,
     }

@@ -76,6 +76,14 @@ class FlowConfig(StrictModel):
     flow_noise_floor_px: float = Field(
         0.05, gt=0, description="Least flow noise assumed in the covariance, px per frame."
     )
+    gyro_noise_std_radps: float = Field(
+        1e-3,
+        ge=0,
+        description=(
+            "Error of the frame-averaged gyro in the covariance, rad/s per axis "
+            "(MPU-9250 noise at 30 Hz ≈ 1e-3; add any uncorrected bias)."
+        ),
+    )
     min_mean_intensity: float = Field(12.0, ge=0, description="Darker frames give no estimate.")
     min_contrast: float = Field(4.0, ge=0, description="Least intensity std (gray levels).")
     min_sharpness: float = Field(
@@ -432,6 +440,7 @@ class FlowEstimator:
             min_inlier_fraction=self.config.min_inlier_fraction,
             residual_weights=lens_jacobian(self.camera, points),
             flow_sigma_floor=self.config.flow_noise_floor_px / interval,
+            angular_velocity_sigma=self.config.gyro_noise_std_radps,
             prior_inliers=np.isin(tracks.ids, self._plane_ids),
         )
         if isinstance(solution, NoEstimate):

@@ -94,13 +94,11 @@ def derotated_flow(
     """The flow with the rotation's part removed: u − (I − p e₃ᵀ) ω̂ₛ p, (N, 2).
 
     ``angular_velocity_camera`` is the camera's own angular velocity ω in {C}
-    (rad/s); the scene rotates at ωₛ = −ω relative to the camera.
+    (rad/s); the scene rotates at ωₛ = −ω relative to the camera, which adds
+    −:func:`rotation_flow_matrix` · ω to the flow.
     """
-    xy = np.asarray(points, dtype=float).reshape(-1, 2)
-    rays = np.column_stack([xy, np.ones(len(xy))])
-    rotation_flow = np.cross(-np.asarray(angular_velocity_camera, dtype=float), rays)
-    projected = rotation_flow[:, :2] - xy * rotation_flow[:, 2:3]
-    return np.asarray(flow, dtype=float).reshape(-1, 2) - projected
+    omega = np.asarray(angular_velocity_camera, dtype=float).reshape(3)
+    return np.asarray(flow, dtype=float).reshape(-1, 2) + rotation_flow_matrix(points) @ omega
 
 
 def design_matrix(points: ArrayLike) -> FloatArray:
@@ -114,6 +112,20 @@ def design_matrix(points: ArrayLike) -> FloatArray:
     rows_x = np.column_stack([x, y, ones, zeros, zeros, zeros, -x * x, -x * y])
     rows_y = np.column_stack([zeros, zeros, zeros, x, y, ones, -x * y, -y * y])
     return np.stack([rows_x, rows_y], axis=1).reshape(-1, _SOLVED_ENTRIES)
+
+
+def rotation_flow_matrix(points: ArrayLike) -> FloatArray:
+    """(N, 2, 3) matrices R(p) of the classic rotational flow field, the (I − p e₃ᵀ)(ω × p).
+
+    R(p) ω = [−xy ω_x + (1 + x²) ω_y − y ω_z, −(1 + y²) ω_x + xy ω_y + x ω_z].
+    A camera turning at ω sees static points flow by −R(p) ω, and an error
+    δω of the gyro moves the derotated flow by R(p) δω.
+    """
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    x, y = xy[:, 0], xy[:, 1]
+    rows_x = np.column_stack([-x * y, 1.0 + x * x, -y])
+    rows_y = np.column_stack([-(1.0 + y * y), x * y, x])
+    return np.stack([rows_x, rows_y], axis=1)
 
 
 def _homography_from_entries(entries: FloatArray) -> FloatArray:
@@ -161,20 +173,24 @@ class _Problem:
     """Validated input: points (N, 2), derotated flow (N, 2) and its weighted linear system.
 
     design (2N, 8) and target (2N,) are the rows of u = (I − p e₃ᵀ) H̄ p in
-    h₁₁ … h₃₂, each point's pair multiplied by its residual weight.
+    h₁₁ … h₃₂, each point's pair multiplied by its residual weight;
+    rotation_design (2N, 3) is, weighted alike, how the derotated flow moves
+    with an error of the angular velocity.
     """
 
     points: FloatArray
     flow: FloatArray
     design: FloatArray
     target: FloatArray
+    rotation_design: FloatArray
 
     @classmethod
     def of(cls, points: FloatArray, flow: FloatArray, weights: FloatArray) -> _Problem:
         rows = design_matrix(points).reshape(len(points), 2, _SOLVED_ENTRIES)
         design = np.matmul(weights, rows).reshape(-1, _SOLVED_ENTRIES)
         target = np.matmul(weights, flow[:, :, None]).reshape(-1)
-        return cls(points, flow, design, target)
+        rotation = np.matmul(weights, rotation_flow_matrix(points)).reshape(-1, 3)
+        return cls(points, flow, design, target, rotation)
 
     def squared_residuals(self, entries: FloatArray) -> FloatArray:
         """Squared weighted flow residual of every point under every hypothesis (K, 8): (K, N)."""
@@ -221,6 +237,7 @@ def solve_continuous_homography(
     *,
     residual_weights: ArrayLike | None = None,
     flow_sigma_floor: float = 0.0,
+    angular_velocity_sigma: float = 0.0,
 ) -> HomographyEstimate | NoEstimate:
     """Least-squares continuous homography of all points (one plane assumed).
 
@@ -231,19 +248,22 @@ def solve_continuous_homography(
     (e.g. the lens Jacobian, pixels per normalised unit); None: identity.
     flow_sigma_floor: lower bound on that noise (weighted units per second)
     used in the covariance, which otherwise comes from the residuals.
+    angular_velocity_sigma: standard deviation of the angular velocity's
+    error, rad/s per axis, added to the covariance.
     Returns :class:`NoEstimate` for fewer than four points, non-finite input
     or degenerate (e.g. collinear) points.
     """
     problem = _problem(points, flow, angular_velocity_camera, residual_weights)
     if isinstance(problem, NoEstimate):
         return problem
-    return _fit(problem, np.ones(len(problem.points), dtype=bool), flow_sigma_floor)
+    everything = np.ones(len(problem.points), dtype=bool)
+    return _fit(problem, everything, flow_sigma_floor, angular_velocity_sigma)
 
 
 def _solve(
     problem: _Problem, inliers: NDArray[np.bool_]
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray] | None:
-    """Least-squares entries h₁₁ … h₃₂ on the inliers, with the SVD (s, Vᵀ) and residuals.
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None:
+    """Least-squares entries h₁₁ … h₃₂ on the inliers, with the SVD (U, s, Vᵀ) and residuals.
 
     None when the inliers' system is degenerate (collinear or coincident points).
     """
@@ -253,20 +273,29 @@ def _solve(
     if singular[-1] <= _CONDITION_TOLERANCE * singular[0]:
         return None
     entries = rows_v.T @ ((left.T @ target) / singular)
-    return entries, singular, rows_v, target - design @ entries
+    return entries, left, singular, rows_v, target - design @ entries
 
 
 def _fit(
-    problem: _Problem, inliers: NDArray[np.bool_], flow_sigma_floor: float
+    problem: _Problem,
+    inliers: NDArray[np.bool_],
+    flow_sigma_floor: float,
+    angular_velocity_sigma: float,
 ) -> HomographyEstimate | NoEstimate:
-    """Weighted least squares on the inlier points, decomposed, with its covariance."""
+    """Weighted least squares on the inlier points, decomposed, with its covariance.
+
+    The covariance adds two independent parts: the flow noise (from the
+    residuals, at least ``flow_sigma_floor``) and the gyro's error
+    (``angular_velocity_sigma``, rad/s, isotropic), which moves every
+    derotated flow vector coherently and so never shows in the residuals.
+    """
     total, count = len(problem.points), int(np.count_nonzero(inliers))
     if count < MIN_POINTS:
         return NoEstimate(f"too few points ({count} < {MIN_POINTS})", total, count)
     solved = _solve(problem, inliers)
     if solved is None:
         return NoEstimate("degenerate points (collinear or coincident)", total, count)
-    entries, singular, rows_v, residuals = solved
+    entries, left, singular, rows_v, residuals = solved
     degrees_of_freedom = residuals.size - _SOLVED_ENTRIES
     variance = float(residuals @ residuals) / degrees_of_freedom if degrees_of_freedom > 0 else 0.0
     variance = max(variance, flow_sigma_floor**2)
@@ -276,6 +305,10 @@ def _fit(
     )
     jacobian = _velocity_jacobian(normal, middle)
     covariance = jacobian @ entries_covariance @ jacobian.T
+    if angular_velocity_sigma > 0.0:
+        rotation = problem.rotation_design[problem.rows(inliers)]
+        sensitivity = jacobian @ rows_v.T @ ((left.T @ rotation) / singular[:, None])
+        covariance = covariance + angular_velocity_sigma**2 * sensitivity @ sensitivity.T
     if not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(covariance))):
         return NoEstimate("numerical failure in the homography solve", total, count)
     return HomographyEstimate(
@@ -325,6 +358,7 @@ def ransac_continuous_homography(
     min_inlier_fraction: float = 0.0,
     residual_weights: ArrayLike | None = None,
     flow_sigma_floor: float = 0.0,
+    angular_velocity_sigma: float = 0.0,
     prior_inliers: ArrayLike | None = None,
 ) -> HomographyEstimate | NoEstimate:
     """The continuous homography of the dominant plane among the points (RANSAC).
@@ -373,4 +407,4 @@ def ransac_continuous_homography(
     found = int(np.count_nonzero(inliers))
     if found < required:
         return NoEstimate(f"too few inliers ({found} < {required})", count, found)
-    return _fit(problem, inliers, flow_sigma_floor)
+    return _fit(problem, inliers, flow_sigma_floor, angular_velocity_sigma)
