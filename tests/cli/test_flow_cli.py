@@ -88,3 +88,31 @@ def test_wrong_camera_for_the_images_is_a_clear_error(tmp_path: Path) -> None:
 
     with pytest.raises(InputDataError, match="does not match camera"):
         estimate_recording(write_recording(tmp_path, 2), crazyflie_fx798t())
+
+
+def test_config_file_and_lowpass_flag(tmp_path: Path) -> None:
+    from quadland.errors import ConfigError
+
+    frames = write_recording(tmp_path, 3)
+    app = typer.Typer()
+    register(app)
+
+    @app.callback()
+    def _root() -> None:
+        pass
+
+    good = tmp_path / "flow.yaml"
+    good.write_text("max_features: 60\nmin_features: 30\n")
+    runner = CliRunner()
+    result = runner.invoke(
+        app, ["flow", str(frames), "--camera", "vrep_512", "--config", str(good)]
+    )
+    assert result.exit_code == 0, result.output
+    assert "3 frames, 2 with an estimate" in result.output
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("max_feature: 60\n")
+    result = runner.invoke(app, ["flow", str(frames), "--camera", "vrep_512", "--config", str(bad)])
+    assert isinstance(result.exception, ConfigError)
+    assert "unknown key 'max_feature'" in str(result.exception)
+    result = runner.invoke(app, ["flow", str(frames), "--camera", "vrep_512", "--lowpass", "-1"])
+    assert isinstance(result.exception, InputDataError)
