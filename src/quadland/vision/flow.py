@@ -367,7 +367,12 @@ class FlowEstimator:
     Call :meth:`process` once per frame, in time order. The first frame (and
     the first after a gap or an unusable frame) only starts the tracking.
     Never raises inside the loop for bad data: it returns :class:`NoEstimate`
-    with the reason.
+    with the reason. The features found on the plane in one frame are
+    offered to the next frame's RANSAC as a hypothesis of their own, so the
+    dominant plane, once found, is not lost to an unlucky draw. The
+    covariance holds the flow noise (from the residuals) and the gyro's
+    error (``gyro_noise_std_radps``), not the height's: the caller knows
+    that one.
     """
 
     def __init__(self, camera: CameraModel, config: FlowConfig | None = None) -> None:
