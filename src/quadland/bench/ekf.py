@@ -526,8 +526,10 @@ PERCEPTION_METRICS = (
 )
 #: The landmark strategies of those runs: the thesis' AprilTag, and the proposed marker.
 PERCEPTION_STRATEGIES = ("apriltag", "proposed_imu")
-#: FlowEstimator reports σ of v/d about 3× below its error on these renders (measured:
-#: 0.0023–0.003 1/s horizontal against 0.0008 reported), so its covariance is scaled by 3².
+#: FlowEstimator reports σ of v/d about 2× below its error on these renders (measured:
+#: 0.0023–0.003 1/s horizontal against 0.0013 reported) and its errors are not white
+#: (lag-1 correlation −0.4); with its covariance scaled by 9 the filter's position stays
+#: inside 3σ on the proposed_imu run (scale 4: 64% of samples).
 PERCEPTION_FLOW_COVARIANCE_SCALE = 9.0
 
 
@@ -574,7 +576,8 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
             f"{seed}) with FlowEstimator and the landmark detector on rendered frames, "
             "0.08 m marker; their figures include the modules' own errors. The flow's "
             f"reported covariance is scaled by {PERCEPTION_FLOW_COVARIANCE_SCALE:g}: its σ is "
-            "about 3× below the error measured against the truth on these frames"
+            "about 2× below the error measured against the truth on these frames, and the "
+            "errors are not white"
         )
     return BenchResult(
         suite="ekf",
