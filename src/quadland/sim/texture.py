@@ -53,6 +53,9 @@ class Texture:
             raise InputDataError(
                 f"texture size {self.width_m} × {self.height_m} m must be positive"
             )
+        read_only = self.image.view()  # the caller's array stays writable
+        read_only.setflags(write=False)
+        object.__setattr__(self, "image", read_only)
 
     @property
     def metres_per_pixel(self) -> tuple[float, float]:
@@ -86,8 +89,7 @@ class Texture:
         levels = [self.image]
         while min(levels[-1].shape) >= 2 * _MIN_MIPMAP_SIDE:
             levels.append(cv2.pyrDown(levels[-1]))
-        for level in levels:
-            level.setflags(write=False)
+            levels[-1].setflags(write=False)
         return tuple(levels)
 
 
