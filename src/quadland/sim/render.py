@@ -3,20 +3,21 @@
 For each plane (the ground z = 0, the platform's top, each marker) and each
 output pixel, the pixel's ray (undistorted once per camera with
 :meth:`CameraModel.pixel_rays`, so the lens is exact) is carried by the
-plane's homography to a texel, and the texture is sampled there with
-``cv2.remap`` from the mipmap level that matches the ground-sample distance,
-so a far or tilted view does not alias. One ``cv2.perspectiveTransform`` and
-one ``cv2.remap`` per plane: no intermediate pinhole image, no second
-interpolation. Planes are drawn back to front (ground, ground markers,
-platform, platform markers); bounded ones only inside the bounding box of
-their image and with sub-pixel, anti-aliased edges, the endless ground in
-tiles that skip most of the rim. Rays that miss a plane (beyond its
+plane's homography to a texel (``cv2.perspectiveTransform``), and the
+texture is sampled there (``cv2.remap``) from the mipmap level that matches
+the pixel's footprint, so a far or tilted view does not alias: no
+intermediate pinhole image, no second interpolation. Planes are drawn back
+to front (ground, ground markers, platform, platform markers). A bounded
+plane is drawn only inside the bounding box of its image, with sub-pixel,
+anti-aliased edges. The endless ground is drawn in tiles of the frame that
+skip most of the lens' rim and any tile an opaque plane hides; each tile
+has its own mipmap level (the mean log2 of the longer pixel side's
+footprint, the coarsest level if the tile reaches the horizon), so a tilted
+view is sharp near and smooth far, with a step in sharpness where
+neighbouring tiles differ by a level. Rays that miss a plane (beyond its
 horizon) show the sky; pixels beyond the lens' fold radius
 (:meth:`CameraModel.valid_pixels`) show the lens' dark rim, never a folded
-image. The mipmap level is chosen per frame for each bounded plane and for
-each tile of the ground (the geometric mean footprint of its pixels), so a
-tilted view is sharp near and smooth far, with a step in sharpness where
-neighbouring tiles differ by a level.
+image.
 
 The photometric model turns that ideal image (reflectance I, 0–255) into
 the frame a sensor delivers: averaging over the exposure (motion blur), the
@@ -159,9 +160,11 @@ class _PlaneView:
 class Renderer:
     """Renders frames of one camera in one world.
 
-    Per camera, once: the ray of every pixel, the lens' valid disc and the
-    vignetting. Per frame: one homography, mipmap pick, ``perspectiveTransform``
-    and ``remap`` per visible plane, then the photometric model.
+    Per camera, once: the ray of every pixel, the lens' valid disc, the ground
+    tiles and the vignetting. Per frame: a homography per visible plane, then a
+    mipmap pick, ``perspectiveTransform`` and ``remap`` per plane (per tile of
+    the ground), then the photometric model. Not thread-safe: it reuses work
+    buffers; give each thread its own renderer.
     """
 
     def __init__(
@@ -208,7 +211,7 @@ class Renderer:
         self._noise_bank = bank_rng.standard_normal(
             (2 * camera.height, 2 * camera.width), dtype=np.float32
         )
-        # Work buffers, reused by every frame (a renderer is not thread-safe).
+        # Work buffers, reused by every frame.
         shape = (camera.height, camera.width)
         self._maps = np.empty((*shape, 2), dtype=np.float32)
         self._geometry = np.empty(shape, dtype=np.uint8)
