@@ -25,6 +25,7 @@ SUITES: dict[str, str] = {
     "sim": "quadland.bench.sim",
     "control": "quadland.bench.control",
     "landing": "quadland.bench.landing",
+    "flow": "quadland.bench.flow",
 }
 
 

@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "quadland.cli.sim",
     "quadland.cli.fly",
     "quadland.cli.plot",
+    "quadland.cli.flow",
     "quadland.cli.marker",
     "quadland.cli.calibrate",
     "quadland.cli.companion",
