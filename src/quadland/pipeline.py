@@ -74,7 +74,13 @@ class PipelineConfig(StrictModel):
     landmark_size_m: float = Field(0.2, gt=0, description="Outer size of the marker, m.")
     strategy: str | None = Field(None, description="Landmark strategy; None: the design's.")
     landmark: LandmarkConfig = Field(default_factory=LandmarkConfig)
+    landmark_rate_hz: float = Field(
+        10.0, gt=0, description="Run the landmark detector on frames at most this often, Hz."
+    )
     flow_enabled: bool = True
+    flow_rate_hz: float = Field(
+        15.0, gt=0, description="Run optical flow on frames at most this often, Hz."
+    )
     flow: FlowConfig = Field(default_factory=FlowConfig)
     ekf: EkfConfig = Field(default_factory=lambda: EkfConfig(quality=_LATENCY_AWARE_QUALITY))
     vehicle: str = Field(
@@ -140,6 +146,14 @@ class PipelineStats:
         return self.onboard_s - self.recording_s
 
 
+def _due(t: float, last: float, rate_hz: float) -> bool:
+    """Whether a task run at ``last`` (s) is due again at ``t`` at ``rate_hz``.
+
+    Half a frame of slack, so 15 Hz on a 30 Hz camera means every other frame.
+    """
+    return t - last >= 0.75 / rate_hz
+
+
 class _TimedRecorder:
     """Passes calls to a recorder, adding the CPU time they take to ``stats.recording_s``."""
 
@@ -185,6 +199,7 @@ class Pipeline:
         self._imu_history: deque[ImuSample] = deque()
         self._attitude_history: deque[Attitude] = deque()
         self._previous_frame_t: float | None = None
+        self._last_landmark_t = -np.inf
         self._pending: list[tuple[float, int, Measurement, float]] = []
         self._sequence = itertools.count()
         self._logged_transitions = 0
@@ -238,13 +253,15 @@ class Pipeline:
         if self.recorder is not None:
             self.recorder.on_frame(frame)
         start = time.perf_counter()
-        attitude = self._attitude_at(frame.t)
-        detection = self.detector.process(frame.image, frame.t, attitude)
         measurements: list[Measurement] = []
-        if detection.fix is not None:
-            self.stats.fixes += 1
-            measurements.append(detection.fix)
-        if self.flow is not None:
+        if _due(frame.t, self._last_landmark_t, self.config.landmark_rate_hz):
+            self._last_landmark_t = frame.t
+            detection = self.detector.process(frame.image, frame.t, self._attitude_at(frame.t))
+            if detection.fix is not None:
+                self.stats.fixes += 1
+                measurements.append(detection.fix)
+        previous_flow_t = -np.inf if self._previous_frame_t is None else self._previous_frame_t
+        if self.flow is not None and _due(frame.t, previous_flow_t, self.config.flow_rate_hz):
             flow = self._flow(frame)
             if flow is not None:
                 self.stats.flow_estimates += 1

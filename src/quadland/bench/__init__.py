@@ -26,6 +26,7 @@ SUITES: dict[str, str] = {
     "control": "quadland.bench.control",
     "landing": "quadland.bench.landing",
     "flow": "quadland.bench.flow",
+    "ekf": "quadland.bench.ekf",
 }
 
 
