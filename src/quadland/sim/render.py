@@ -150,11 +150,13 @@ class _RaySamples:
 @dataclass(frozen=True)
 class _PlaneView:
     """A plane as the camera sees it in one pose: its homographies between plane
-    coordinates (x, y, 1) in m and normalised camera rays (x, y, 1)."""
+    coordinates (x, y, 1) in m and normalised camera rays (x, y, 1), and for a bounded
+    plane the bounding box (top, bottom, left, right) of its image."""
 
     surface: _Surface
     ray_from_plane: FloatArray
     plane_from_ray: FloatArray
+    box: tuple[int, int, int, int] | None = None
 
 
 class Renderer:
@@ -292,7 +294,8 @@ class Renderer:
         camera_pose: tuple[FloatArray, FloatArray],
     ) -> _PlaneView | None:
         """How the camera at (R_WC, p_WC) sees a horizontal plane with frame {S} at
-        (R_WS, p_WS); None from at or below the plane (it would see its underside)."""
+        (R_WS, p_WS); None if out of view or seen from at or below the plane (it would
+        see its underside)."""
         rotation_wc, position_wc = camera_pose
         if position_wc[2] - position_ws[2] < _MIN_PLANE_DISTANCE_M:
             return None
@@ -301,7 +304,10 @@ class Renderer:
         ray_from_plane = rotation_wc.T @ rotation_ws
         ray_from_plane[:, 2] = rotation_wc.T @ (position_ws - position_wc)
         plane_from_ray = np.linalg.inv(ray_from_plane)
-        return _PlaneView(surface, ray_from_plane, plane_from_ray)
+        if not surface.bounded:
+            return _PlaneView(surface, ray_from_plane, plane_from_ray)
+        box = self._image_box(surface, ray_from_plane)
+        return None if box is None else _PlaneView(surface, ray_from_plane, plane_from_ray, box)
 
     def _tiles_covered_by(self, layers: Sequence[_PlaneView]) -> set[tuple[int, int]]:
         """Ground tiles whose valid pixels all see one of these (opaque) bounded planes.
@@ -312,15 +318,32 @@ class Renderer:
         """
         covered: set[tuple[int, int]] = set()
         for layer in layers:
-            mapped = self._tile_outlines @ layer.plane_from_ray.T
+            assert layer.box is not None
+            top, bottom, left, right = layer.box
+            candidates = [
+                index
+                for index, (tile_top, tile_bottom, tile_left, tile_right) in enumerate(
+                    self._tiles.values()
+                )
+                if top <= tile_top
+                and tile_bottom <= bottom
+                and left <= tile_left
+                and tile_right <= right
+            ]
+            if not candidates:
+                continue
+            mapped = self._tile_outlines[candidates] @ layer.plane_from_ray.T
             w = mapped[..., 2]
             half = 0.5 * np.array([layer.surface.texture.width_m, layer.surface.texture.height_m])
             inner = half - 2.0 * np.array(layer.surface.texture.metres_per_pixel)
             inside = (w > 0) & np.all(
                 np.abs(mapped[..., :2]) <= inner * np.maximum(w, 0.0)[..., None], axis=-1
             )
+            keys = list(self._tiles)
             covered.update(
-                key for key, all_in in zip(self._tiles, inside.all(axis=1), strict=True) if all_in
+                keys[index]
+                for index, all_in in zip(candidates, inside.all(axis=1), strict=True)
+                if all_in
             )
         return covered
 
@@ -362,10 +385,8 @@ class Renderer:
         tiles but the hidden ones, neighbours in a row with the same level merged.
         """
         surface = view.surface
-        if surface.bounded:
-            box = self._image_box(surface, view.ray_from_plane)
-            if box is None:
-                return []
+        if view.box is not None:
+            box = view.box
             samples = self._grid_samples(box, _LEVEL_GRID)
             (level,) = self._mipmap_levels(surface, texel_from_ray, samples, 1)
             return [(box, level)]
