@@ -444,3 +444,14 @@ def test_ground_hidden_under_a_marker_is_skipped_without_changing_the_image(
     monkeypatch.setattr(renderer, "_tiles_covered_by", lambda layers: set())
     renderer._geometry[:] = 0
     assert np.array_equal(renderer.render_ideal([pose], 0.0), with_skipping)
+
+
+def test_marker_out_of_view_changes_nothing(files: dict[str, str]) -> None:
+    ground = {"texture": files["ground"], "extent_m": 20.0}
+    far_marker = {"image": files["marker"], "size_m": 0.3, "position_m": [6.0, -5.0]}
+    with_marker = World(WorldConfig.model_validate({"ground": ground, "markers": [far_marker]}))
+    without = World(WorldConfig.model_validate({"ground": ground}))
+    camera = crazyflie_fx798t()
+    pose = camera_pose(1.0, 0.1, 0.0, 0.3, np.zeros(3), (0.0, 0.0))
+    first = Renderer(camera, with_marker, seed=2).render([pose], 0.5)
+    assert np.array_equal(first, Renderer(camera, without, seed=2).render([pose], 0.5))
