@@ -23,8 +23,9 @@ from quadland.geometry import FloatArray
 from quadland.operator.script import ScriptSource
 from quadland.pipeline import FlightRecorder, Pipeline, PipelineStats
 from quadland.sim.scenarios import PipelineSource, Scenario
-from quadland.sim.simulator import Simulator
+from quadland.sim.simulator import SimulationSink, Simulator
 from quadland.supervisor import FlightState
+from quadland.vehicles.base import VehicleBackend
 from quadland.vehicles.sim import SimBackend
 
 ProgressCallback = Callable[[int, int], None]
@@ -87,41 +88,39 @@ def fly(
     base_dir: Path | str = ".",
     recorder: FlightRecorder | None = None,
     progress: ProgressCallback | None = None,
+    recording: SimulationSink | None = None,
 ) -> FlightResult:
-    """Fly a ``pipeline`` scenario closed loop and score it."""
-    source = scenario.source
-    if not isinstance(source, PipelineSource):
-        raise ConfigError(
-            f"scenario '{scenario.name}': `quadland fly` needs source kind 'pipeline' "
-            f"(this one is '{source.kind}'); use `quadland sim` for it"
-        )
+    """Fly a ``pipeline`` scenario closed loop and score it.
+
+    ``recorder`` gets the flight log (what the pipeline saw and decided);
+    ``recording`` every sensor message, command and truth sample, e.g. a
+    :class:`~quadland.sim.recording.RecordingWriter` for a later replay.
+    """
+    source = pipeline_source(scenario)
     base_dir = Path(base_dir)
     simulator = Simulator(scenario, base_dir)
-    backend = SimBackend(simulator, truth_sink=_TruthForwarder(recorder) if recorder else None)
+    truth_sinks = [sink for sink in (_TruthForwarder(recorder) if recorder else None,) if sink]
+    backend = SimBackend(simulator, sinks=[*truth_sinks, *([recording] if recording else [])])
     pipeline = Pipeline(simulator.camera, source.pipeline, base_dir, recorder)
-    script = ScriptSource(source.mission)
-    period = 1.0 / source.pipeline.control_rate_hz
-    steps = math.floor(scenario.duration_s / period + 1e-9)
     # The pipeline estimates in the landmark's frame {L}: score it there.
     rotation_wl, position_wl = simulator.world.marker_pose(0, 0.0)
     errors: list[FloatArray] = []
     states: list[str] = []
-    wall_start = time.perf_counter()
-    cpu_start = time.process_time()
-    for index in range(1, steps + 1):
-        t = index * period
-        for message in backend.poll(t):
-            pipeline.on_message(message, received_at=t)
-        for command in script.poll(t):
-            pipeline.submit(command)
-        backend.send(pipeline.control(t))
+
+    def score_step(t: float) -> None:
         state = pipeline.supervisor.state
         states.append(state.value)
         truth_in_landmark = rotation_wl.T @ (backend.truths[-1].position - position_wl)
         if state.airborne and pipeline.ekf.initialised and pipeline.ekf.quality().valid:
             errors.append(pipeline.ekf.estimate().position - truth_in_landmark)
-        if progress is not None and (index % 50 == 0 or index == steps):
-            progress(index, steps)
+
+    period = 1.0 / source.pipeline.control_rate_hz
+    wall_start = time.perf_counter()
+    cpu_start = time.process_time()
+    steps = run_pipeline(
+        backend, pipeline, ScriptSource(source.mission), scenario.duration_s, period,
+        on_step=score_step, progress=progress,
+    )  # fmt: skip
     wall = time.perf_counter() - wall_start
     cpu = time.process_time() - cpu_start
     final_in_landmark = rotation_wl.T @ (backend.truths[-1].position - position_wl)
@@ -129,6 +128,48 @@ def fly(
         source, backend, pipeline, states, errors, final_in_landmark, period, steps * period,
         wall, cpu,
     )  # fmt: skip
+
+
+def pipeline_source(scenario: Scenario) -> PipelineSource:
+    """The scenario's pipeline source; a one-line error for any other kind."""
+    if not isinstance(scenario.source, PipelineSource):
+        raise ConfigError(
+            f"scenario '{scenario.name}': `quadland fly` needs source kind 'pipeline' "
+            f"(this one is '{scenario.source.kind}'); use `quadland sim` for it"
+        )
+    return scenario.source
+
+
+def run_pipeline(
+    backend: VehicleBackend,
+    pipeline: Pipeline,
+    script: ScriptSource,
+    duration: float,
+    period: float,
+    on_step: Callable[[float], None] | None = None,
+    progress: ProgressCallback | None = None,
+) -> int:
+    """The control loop every vehicle shares: poll, feed, command; returns the steps run.
+
+    Each control period: the backend's messages up to now go to the pipeline
+    (received at the step's time), the script's due commands are submitted,
+    and the pipeline's command is sent.
+    """
+    steps = math.floor(duration / period + 1e-9)
+    for index in range(1, steps + 1):
+        t = index * period
+        for message in backend.poll(t):
+            pipeline.on_message(message, received_at=t)
+        for command in script.poll(t):
+            pipeline.submit(command)
+        backend.send(pipeline.control(t))
+        if on_step is not None:
+            on_step(t)
+        if progress is not None and (index % 50 == 0 or index == steps):
+            progress(index, steps)
+        if backend.finished:
+            return index
+    return steps
 
 
 class _TruthForwarder:

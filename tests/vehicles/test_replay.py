@@ -254,39 +254,6 @@ def test_rosbag_without_expected_topics_is_one_clear_error(tmp_path: Path) -> No
         ReplayBackend.from_rosbag(tmp_path / "noinfo", camera=small_camera(), imu_topic="/chatter")
 
 
-class LiveCollector:
-    """What a live simulator backend would hand the pipeline: (delivery time, message)."""
-
-    def __init__(self, camera) -> None:
-        self.camera = camera
-        self.delivered: list[tuple[float, object]] = []
-
-    def on_truth(self, truth) -> None:
-        pass
-
-    def on_command(self, command) -> None:
-        pass
-
-    def on_imu(self, sample, attitude) -> None:
-        self.delivered += [(sample.t, sample), (attitude.t, attitude)]
-
-    def on_range(self, sample) -> None:
-        self.delivered.append((sample.t, sample))
-
-    def on_frame(self, image, record) -> None:
-        if image is not None:
-            frame = CameraFrame(t=record.t, image=image, camera=self.camera)
-            self.delivered.append((record.t_delivered, frame))
-
-
-class Tee:
-    def __init__(self, *sinks) -> None:
-        self.sinks = sinks
-
-    def __getattr__(self, name):
-        return lambda *args: [getattr(sink, name)(*args) for sink in self.sinks]
-
-
 def same_camera(a: CameraModel, b: CameraModel) -> bool:
     """Field-by-field (CameraModel's == cannot compare its array fields)."""
     return camera_info_dict(a) == camera_info_dict(b)
@@ -305,28 +272,34 @@ def same_message(a, b) -> bool:
 
 
 def test_replay_of_a_simulator_recording_equals_the_live_stream(tmp_path: Path) -> None:
-    """Bit-identical messages at the same delivery times: the replayed pipeline cannot differ."""
+    """Bit-identical messages at the same polls: the replayed pipeline cannot differ."""
     from quadland.config import model_from_data
     from quadland.sim.scenarios import Scenario, load_scenario
     from quadland.sim.simulator import Simulator
+    from quadland.vehicles.sim import SimBackend
 
     scenario, base = load_scenario("hover")
     data = {**scenario.model_dump(mode="json", exclude_unset=True), "duration_s": 0.4}
     simulator = Simulator(model_from_data(data, Scenario, "hover"), base)
-    live = LiveCollector(simulator.camera)
+    step = 0.002  # the pipeline's loop period
+    live_polls: list[list[object]] = []
     with RecordingWriter(tmp_path / "rec", simulator.camera, {"scenario_name": "hover"}) as rec:
-        simulator.run(Tee(rec, live))
+        live = SimBackend(simulator, sinks=[rec])
+        until = 0.0
+        while not live.finished:
+            live_polls.append(live.poll(until))
+            until += step
+        live_polls.append(live.poll(until + 1.0))  # frames still in flight at the end
     replay = ReplayBackend.from_recording(tmp_path / "rec")
     assert same_camera(replay.camera, simulator.camera)
-    replayed: list[tuple[float, object]] = []
-    step = 0.002  # the pipeline's loop period
-    until = replay.now()
-    while not replay.finished:
-        replayed += [(until, m) for m in replay.poll(until)]
+    replayed_polls = []
+    until = 0.0
+    for _ in live_polls[:-1]:
+        replayed_polls.append(replay.poll(until))
         until += step
-    expected = sorted(live.delivered, key=lambda item: item[0])  # stable: live order kept
-    assert len(replayed) == len(expected)
-    assert sum(isinstance(m, CameraFrame) for _, m in expected) >= 10
-    for (polled_at, got), (delivered, want) in zip(replayed, expected, strict=True):
-        assert same_message(got, want)
-        assert delivered <= polled_at + 1e-12 < delivered + step + 1e-9
+    replayed_polls.append(replay.poll(until + 1.0))
+    assert replay.finished
+    assert sum(isinstance(m, CameraFrame) for poll in live_polls for m in poll) >= 10
+    for got, want in zip(replayed_polls, live_polls, strict=True):
+        assert len(got) == len(want)
+        assert all(same_message(a, b) for a, b in zip(got, want, strict=True))

@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "quadland.cli.fly",
     "quadland.cli.plot",
     "quadland.cli.flow",
+    "quadland.cli.replay",
     "quadland.cli.marker",
     "quadland.cli.calibrate",
     "quadland.cli.companion",

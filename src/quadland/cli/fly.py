@@ -24,11 +24,15 @@ def register(app: typer.Typer) -> None:
             Path("flights"), "--out", "-o", help="Folder for the flight log and its plots."
         ),
         log: bool = typer.Option(True, help="Write the MCAP flight log and its plots."),
+        record: Path | None = typer.Option(
+            None, "--record", help="Also write a recording folder (for `quadland replay`)."
+        ),
     ) -> None:
         """Take off, fly the mission and land, using only the camera and the IMU."""
         from quadland.cli import console
         from quadland.flight import fly as fly_scenario
-        from quadland.sim.scenarios import load_scenario
+        from quadland.sim.recording import RecordingWriter
+        from quadland.sim.scenarios import load_scenario, scenario_camera
 
         loaded, base_dir = load_scenario(scenario)
         if seed is not None:
@@ -38,17 +42,26 @@ def register(app: typer.Typer) -> None:
                    TimeRemainingColumn())
         log_path = out / f"{loaded.name}.mcap"
         recorder = _open_log(log_path, loaded) if log else None
+        recording = (
+            RecordingWriter(record, scenario_camera(loaded, base_dir),
+                            {"scenario_name": loaded.name, "seed": loaded.seed,
+                             "scenario": loaded.model_dump(mode="json")})
+            if record is not None else None
+        )  # fmt: skip
         try:
             with Progress(*columns, console=console, transient=True) as bar:
                 task = bar.add_task(f"fly {loaded.name}", total=1)
                 result = fly_scenario(
-                    loaded, base_dir, recorder=recorder,
+                    loaded, base_dir, recorder=recorder, recording=recording,
                     progress=lambda done, total: bar.update(task, completed=done, total=total),
                 )  # fmt: skip
         finally:
-            if recorder is not None:
-                recorder.close()
+            for sink in (recorder, recording):
+                if sink is not None:
+                    sink.close()  # type: ignore[attr-defined]
         console.print(summary_table(loaded.name, loaded.seed, result))
+        if record is not None:
+            console.print(f"recording: {record} (replay it with `quadland replay {record}`)")
         if recorder is not None:
             console.print(f"flight log: {log_path}")
             _plot(log_path, out / loaded.name, console)

@@ -29,6 +29,10 @@ from quadland.messages import (
 
 SensorMessage = ImuSample | Attitude | CameraFrame | RangeSample
 
+#: ``poll(until)`` delivers what arrived by ``until`` plus this, s: delivery
+#: times are sums of floats, and a live run and its replay must agree on them.
+DELIVERY_TOLERANCE_S = 1e-9
+
 #: Backend name → "module:Class". Imported on demand, so optional hardware
 #: libraries (cflib, pymavlink) are needed only by the backend that uses them.
 BACKENDS: dict[str, str] = {

@@ -37,7 +37,7 @@ from quadland.messages import (
     ImuSample,
     RangeSample,
 )
-from quadland.vehicles.base import SensorMessage, VehicleBackend
+from quadland.vehicles.base import DELIVERY_TOLERANCE_S, SensorMessage, VehicleBackend
 from quadland.vehicles.cameras import check_frame_size, to_grayscale
 
 logger = logging.getLogger(__name__)
@@ -107,7 +107,10 @@ class ReplayBackend(VehicleBackend):
 
     def poll(self, until: float) -> list[SensorMessage]:
         out: list[SensorMessage] = []
-        while self._next < len(self._messages) and self._messages[self._next].delivered <= until:
+        while (
+            self._next < len(self._messages)
+            and self._messages[self._next].delivered <= until + DELIVERY_TOLERANCE_S
+        ):
             out.append(self._messages[self._next].load())
             self._next += 1
         self._now = max(self._now, until)
@@ -143,16 +146,17 @@ def recording_messages(folder: str | Path) -> tuple[list[LoggedMessage], CameraM
     messages: list[LoggedMessage] = []
     imu = streams.get("imu", {})
     attitude = streams.get("attitude", {})
-    for i, t in enumerate(imu.get("t", ())):
-        gyro = np.array([imu["gx"][i], imu["gy"][i], imu["gz"][i]])
-        accel = np.array([imu["ax"][i], imu["ay"][i], imu["az"][i]])
-        messages.append(_logged(ImuSample(t=float(t), gyro=gyro, accel=accel), len(messages)))
-    # Attitudes come after the IMU samples of the same time, as the live run reported them.
+    # Attitudes come before the IMU samples of the same time, as the simulator
+    # delivers them: the pipeline pairs each IMU sample with the latest attitude.
     for i, t in enumerate(attitude.get("t", ())):
         roll, pitch, yaw = (float(attitude[k][i]) for k in ("roll", "pitch", "yaw"))
         messages.append(
             _logged(Attitude(t=float(t), roll=roll, pitch=pitch, yaw=yaw), len(messages))
         )
+    for i, t in enumerate(imu.get("t", ())):
+        gyro = np.array([imu["gx"][i], imu["gy"][i], imu["gz"][i]])
+        accel = np.array([imu["ax"][i], imu["ay"][i], imu["az"][i]])
+        messages.append(_logged(ImuSample(t=float(t), gyro=gyro, accel=accel), len(messages)))
     ranges = streams.get("range", {})
     for t, distance in zip(ranges.get("t", ()), ranges.get("distance", ()), strict=True):
         messages.append(_logged(RangeSample(t=float(t), distance=float(distance)), len(messages)))

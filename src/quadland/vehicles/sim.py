@@ -25,15 +25,18 @@ from quadland.messages import (
 )
 from quadland.sim.recording import FrameRecord
 from quadland.sim.simulator import SimulationSink, Simulator
-from quadland.vehicles.base import SensorMessage, VehicleBackend
+from quadland.vehicles.base import DELIVERY_TOLERANCE_S, SensorMessage, VehicleBackend
 
 
 class _Inbox:
-    """A simulation sink that queues messages by the time they are delivered."""
+    """A simulation sink that queues messages by the time they are delivered.
 
-    def __init__(self, camera: CameraModel, truth_sink: SimulationSink | None) -> None:
+    ``sinks`` also get everything the simulator produces (a recorder, a log).
+    """
+
+    def __init__(self, camera: CameraModel, sinks: list[SimulationSink]) -> None:
         self.camera = camera
-        self.truth_sink = truth_sink
+        self.sinks = sinks
         self.queue: list[tuple[float, int, SensorMessage]] = []
         self.truths: list[GroundTruth] = []
         self._order = itertools.count()
@@ -43,21 +46,28 @@ class _Inbox:
 
     def on_truth(self, truth: GroundTruth) -> None:
         self.truths.append(truth)
-        if self.truth_sink is not None:
-            self.truth_sink.on_truth(truth)
+        for sink in self.sinks:
+            sink.on_truth(truth)
 
     def on_imu(self, sample: ImuSample, attitude: Attitude) -> None:
         # The attitude first: the pipeline pairs each IMU sample with the latest one.
         self._push(attitude.t, attitude)
         self._push(sample.t, sample)
+        for sink in self.sinks:
+            sink.on_imu(sample, attitude)
 
     def on_range(self, sample: RangeSample) -> None:
         self._push(sample.t, sample)
+        for sink in self.sinks:
+            sink.on_range(sample)
 
     def on_command(self, command: AttitudeThrustCommand) -> None:
-        """Commands come from the pipeline, which logs them itself."""
+        for sink in self.sinks:
+            sink.on_command(command)
 
     def on_frame(self, image: np.ndarray | None, record: FrameRecord) -> None:
+        for sink in self.sinks:
+            sink.on_frame(image, record)
         if image is not None:
             self._push(record.t_delivered, CameraFrame(record.t, image, self.camera))
 
@@ -67,9 +77,9 @@ class SimBackend(VehicleBackend):
 
     name = "sim"
 
-    def __init__(self, simulator: Simulator, truth_sink: SimulationSink | None = None) -> None:
+    def __init__(self, simulator: Simulator, sinks: list[SimulationSink] | None = None) -> None:
         self.simulator = simulator
-        self._inbox = _Inbox(simulator.camera, truth_sink)
+        self._inbox = _Inbox(simulator.camera, list(sinks or []))
         self._stopped = False
 
     @property
@@ -85,10 +95,10 @@ class SimBackend(VehicleBackend):
         return self.simulator.time
 
     def poll(self, until: float) -> list[SensorMessage]:
-        while not self.simulator.finished and self.simulator.time <= until + 1e-12:
+        while not self.simulator.finished and self.simulator.time <= until + DELIVERY_TOLERANCE_S:
             self.simulator.step(self._inbox)
         queue, messages = self._inbox.queue, []
-        while queue and queue[0][0] <= until + 1e-12:
+        while queue and queue[0][0] <= until + DELIVERY_TOLERANCE_S:
             messages.append(heapq.heappop(queue)[2])
         return messages
 
@@ -96,6 +106,7 @@ class SimBackend(VehicleBackend):
         if self._stopped:
             command = AttitudeThrustCommand(command.t, 0.0, 0.0, 0.0, 0.0)
         self.simulator.set_command(command)
+        self._inbox.on_command(command)
 
     def emergency_stop(self) -> None:
         self._stopped = True
