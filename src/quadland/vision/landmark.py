@@ -116,6 +116,7 @@ class LandmarkConfig(StrictModel):
     threshold_offset: float = 20.0
     min_contour_points: int = 5
     min_contour_area_px: float = 20.0
+    min_blob_px: float = Field(12.0, description="smallest marker blob width accepted, px")
     search_roi_half_px: float = Field(100.0, description="min ROI half-size just after lock")
     locked_roi_half_px: float = 30.0
     roi_radius_factor: float = 2.0
@@ -442,6 +443,8 @@ class LandmarkDetector:
         if area * window.scale**2 < self._min_area_px:
             return False
         x, y, w, h = cv2.boundingRect(contour)
+        if max(w, h) * window.scale < config.min_blob_px:
+            return False  # too few pixels to tell a marker from a dot
         rows, cols = window.image.shape
         if x <= 0 or y <= 0 or x + w >= cols or y + h >= rows:
             return False  # touches the search window: only part of the blob is seen
