@@ -11,6 +11,8 @@ All functions are pure and work on numpy arrays; angles are radians.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -32,9 +34,17 @@ def euler_to_matrix(roll: float, pitch: float, yaw: float) -> FloatArray:
 
 
 def matrix_to_euler(rotation: ArrayLike) -> tuple[float, float, float]:
-    """Inverse of :func:`euler_to_matrix`: returns (roll, pitch, yaw) in radians."""
-    yaw, pitch, roll = Rotation.from_matrix(np.asarray(rotation, dtype=float)).as_euler("ZYX")
-    return float(roll), float(pitch), float(yaw)
+    """Inverse of :func:`euler_to_matrix`: returns (roll, pitch, yaw) in radians.
+
+    Read off eq. 6 directly (R₂₀ = −sin θ, R₂₁/R₂₂ = tan φ, R₁₀/R₀₀ = tan ψ): it
+    runs in the simulator's and controllers' inner loops, where a scipy
+    Rotation costs a hundred times more. Pitch is clipped to ±π/2.
+    """
+    r = np.asarray(rotation, dtype=float)
+    pitch = math.asin(max(-1.0, min(1.0, -float(r[2, 0]))))
+    roll = math.atan2(float(r[2, 1]), float(r[2, 2]))
+    yaw = math.atan2(float(r[1, 0]), float(r[0, 0]))
+    return roll, pitch, yaw
 
 
 def wrap_angle(angle: ArrayLike) -> FloatArray | float:
