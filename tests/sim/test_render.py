@@ -173,7 +173,7 @@ def test_marker_on_moving_platform_renders_where_project_points_puts_it(
         "size_m": 0.3,
         "position_m": [0.05, -0.03],
         "yaw_rad": 0.5,
-        "on": "platform",
+        "surface": "platform",
     }
     config = {"ground": {"texture": files["ground"], "extent_m": 20.0}}
     world = World(WorldConfig.model_validate({**config, "markers": [marker], "platform": platform}))

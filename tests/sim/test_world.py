@@ -79,7 +79,7 @@ def test_marker_pose_composes_platform_and_marker_offsets(tmp_path: Path) -> Non
         "size_m": 0.1,
         "position_m": [0.1, 0.05],
         "yaw_rad": 0.3,
-        "on": "platform",
+        "surface": "platform",
     }
     ground_marker = {"image": marker_file(tmp_path), "size_m": 0.2, "position_m": [2.0, 1.0]}
     config = {
@@ -172,7 +172,7 @@ def test_unreadable_ground_image_names_the_file(tmp_path: Path) -> None:
         ),
         ({"markers": [{"size_m": 0.1}]}, "exactly one"),
         ({"markers": [{"image": "m.png", "design": "h", "size_m": 0.1}]}, "exactly one"),
-        ({"markers": [{"image": "m.png", "size_m": 0.1, "on": "platform"}]}, "no 'platform'"),
+        ({"markers": [{"image": "m.png", "size_m": 0.1, "surface": "platform"}]}, "no 'platform'"),
         ({"markers": [{"image": "m.png", "size_m": 0.1, "colour": "red"}]}, "unknown key"),
         ({"platform": {"motion": {"kind": "teleport"}}}, "motion"),
         ({"ground": {"extent_m": 100.0}}, "resolution_m"),
@@ -191,3 +191,17 @@ def test_unknown_marker_design_is_a_config_error() -> None:
     )
     with pytest.raises(ConfigError, match="no-such-design"):
         World(config)
+
+
+def test_marker_surface_reads_from_yaml() -> None:
+    import yaml
+
+    from quadland.config import model_from_data
+    from quadland.sim.world import WorldConfig
+
+    text = (
+        "platform: {size_m: [0.5, 0.5], height_m: 0.3}\n"
+        "markers: [{design: circle, size_m: 0.2, surface: platform}]\n"
+    )
+    config = model_from_data(yaml.safe_load(text), WorldConfig, "world")
+    assert config.markers[0].surface == "platform"

@@ -269,7 +269,7 @@ class Renderer:
         layers = [
             self._view(surface, *self.world.marker_pose(index, t), camera_pose)
             for index, surface in enumerate(self._markers)
-            if self.world.markers[index].config.on == "ground"
+            if self.world.markers[index].config.surface == "ground"
         ]
         if self._platform is not None:
             center, yaw = self.world.platform_pose(t)
@@ -277,7 +277,7 @@ class Renderer:
             layers += [
                 self._view(surface, *self.world.marker_pose(index, t), camera_pose)
                 for index, surface in enumerate(self._markers)
-                if self.world.markers[index].config.on == "platform"
+                if self.world.markers[index].config.surface == "platform"
             ]
         visible = [layer for layer in layers if layer is not None]
         if ground is not None:

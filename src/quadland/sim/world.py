@@ -84,14 +84,15 @@ class MarkerConfig(StrictModel):
     """A printed marker: exactly one of ``image`` (a file) or ``design`` (a name known to
     ``quadland.markers``), ``size_m`` wide (its outer edge; the height follows the image's
     aspect), centred at ``position_m`` (m, in its parent's plane) and turned by ``yaw_rad``
-    about z, lying on the ground or on the platform."""
+    about z, lying on the ``surface`` "ground" or "platform". (Not called ``on``: YAML
+    reads a bare ``on:`` key as the boolean true.)"""
 
     image: str | None = None
     design: str | None = None
     size_m: PositiveFloat
     position_m: Vector2 = (0.0, 0.0)
     yaw_rad: float = 0.0
-    on: Literal["ground", "platform"] = "ground"
+    surface: Literal["ground", "platform"] = "ground"
 
     @model_validator(mode="after")
     def _one_source(self) -> MarkerConfig:
@@ -163,7 +164,7 @@ class WorldConfig(StrictModel):
 
     @model_validator(mode="after")
     def _platform_for_markers(self) -> WorldConfig:
-        if self.platform is None and any(marker.on == "platform" for marker in self.markers):
+        if self.platform is None and any(marker.surface == "platform" for marker in self.markers):
             raise ValueError("a marker lies on the platform but the world has no 'platform'")
         return self
 
@@ -225,7 +226,7 @@ class World:
         """(R_WL, p_WL) of marker ``index`` at time t: its frame {L} in {W}."""
         marker = self.markers[index].config
         offset = np.array([*marker.position_m, 0.0])
-        if marker.on == "platform":
+        if marker.surface == "platform":
             parent_position, parent_yaw = self.platform_pose(t)
         else:
             parent_position, parent_yaw = np.zeros(3), 0.0
