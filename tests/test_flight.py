@@ -53,3 +53,36 @@ def test_fly_refuses_a_scenario_without_the_pipeline(capsys) -> None:
 def test_fly_reports_a_missing_scenario(tmp_path: Path, capsys) -> None:
     assert main(["fly", str(tmp_path / "nope.yaml"), "--no-log"]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_holds_position_on_flow_while_the_landmark_is_hidden() -> None:
+    """Fig. 30: the landmark is hidden for 12 s of hover; flow + IMU hold the vehicle."""
+    demo, base_dir = load_scenario("demo")
+    data = demo.model_dump(mode="json")
+    data["duration_s"] = 24.0
+    data["faults"] = [{"kind": "landmark_hidden", "start_s": 5.0, "end_s": 17.0}]
+    data["source"]["mission"] = [
+        {"t": 0.5, "command": "take_off"},
+        {"t": 18.0, "command": "soft_land"},
+    ]
+
+    class Truths:
+        def __init__(self) -> None:
+            self.positions: list[tuple[float, np.ndarray]] = []
+
+        def on_truth(self, truth) -> None:
+            self.positions.append((truth.t, truth.position))
+
+        def __getattr__(self, name: str):
+            return lambda *args: None
+
+    truths = Truths()
+    result = fly(model_from_data(data, Scenario, "hidden"), base_dir, recorder=truths)
+    hidden = np.array([p for t, p in truths.positions if 6.0 <= t <= 17.0])
+    drift = np.hypot(hidden[:, 0], hidden[:, 1])
+    assert drift.max() < 0.05  # held over the pad with no landmark in sight
+    assert result.success() and result.landing_error_m < 0.05
+    assert [target for _, _, target, _, _ in result.transitions] == [
+        "take_off", "hover", "soft_land", "rest",
+    ]  # fmt: skip
