@@ -91,3 +91,14 @@ def test_marker_cli_writes_png(tmp_path) -> None:
     assert result.exit_code == 0, result.output
     meta = yaml.safe_load((tmp_path / "t.yaml").read_text())
     assert meta["tag_id"] == 3 and meta["tag_black_size_m"] == pytest.approx(0.04)
+
+
+def test_pdf_page_is_the_marker_at_true_scale(tmp_path) -> None:
+    import re
+
+    out = write_marker("circle", 0.15, tmp_path / "pad.pdf", dpi=100.0)
+    box = re.search(rb"MediaBox \[\s*0 0 ([\d.]+) ([\d.]+)", out.read_bytes())
+    assert box is not None
+    points_per_metre = 72.0 / 0.0254
+    assert float(box.group(1)) == pytest.approx(0.15 * points_per_metre, rel=1e-6)
+    assert float(box.group(2)) == pytest.approx(0.15 * points_per_metre, rel=1e-6)
