@@ -131,6 +131,13 @@ def test_table_shape():
     assert [kind for kind in EventKind] == sorted(EventKind)
     assert Event.EMERGENCY.kind > Event.POOR_ESTIMATE.kind > Event.HOVER.kind
     assert Event.HOVER.kind > Event.ARRIVED.kind
+    # a change of landing phase never outranks anything and never leaves the soft land
+    assert Event.ARRIVED.kind > Event.LANDING_PHASE.kind == min(EventKind)
+    assert {(s, t) for (s, e), t in TRANSITIONS.items() if e is Event.LANDING_PHASE} == {
+        (FlightState.SOFT_LAND, FlightState.SOFT_LAND)
+    }
+    # a soft land that loses its landmark for good may hover, like a lost track
+    assert next_state(FlightState.SOFT_LAND, Event.TARGET_LOST) is FlightState.HOVER
 
 
 def test_transition_is_logged_with_its_reason(caplog):

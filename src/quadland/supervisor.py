@@ -1,16 +1,21 @@
 """The supervisory state machine of §3.3 (Fig. 6, Tables 1 and 2) and the loop around it.
 
 States (Table 1): rest, take-off, hover, go-to-point, track, soft land
-(regular), hard land and emergency (critical). Transitions (Table 2) are
-user actions A1–A6, critical actions C1–C2, automatic successes S1–S3 and
-failures F1–F3. When several fire in one step the highest priority wins:
-critical > failure > action > success. Emergency and hard land are reachable
-from every state (hard land only when airborne: a grounded vehicle stays
-down), soft land from every regular airborne state; emergency is left only
-by a restart (A3); no automatic transition leads to emergency; a poor
-estimate (F2) in a closed-loop manoeuvre leads to hard land. A hard land,
-being critical, ends only by touchdown (→ rest) or an emergency. Every
-transition is logged with its reason and kept in ``history``.
+(regular), hard land and emergency (critical). Transitions (Table 2) are user
+actions A1–A6, critical actions C1–C2, automatic successes S1–S3 and failures
+F1–F3; beyond the thesis, a soft land that loses its landmark for good with
+the hover fallback fails with F3 (target lost → hover) like a track, and its
+changes of landing phase (search, retry, land in place, see
+:class:`~quadland.control.manoeuvres.LandingPhase`) are notices P1, a
+soft-land self-loop that keeps the manoeuvre. When several fire in one step the
+highest priority wins: critical > failure > action > success > notice.
+Emergency and hard land are reachable from every state (hard land only when
+airborne: a grounded vehicle stays down), soft land from every regular
+airborne state; emergency is left only by a restart (A3); no automatic
+transition leads to emergency; a poor estimate (F2) in a closed-loop
+manoeuvre leads to hard land. A hard land, being critical, ends only by
+touchdown (→ rest) or an emergency. Every transition is logged with its
+reason and kept in ``history``.
 
 :class:`Supervisor` runs the machine: each step it feeds the current
 manoeuvre, turns its success/failure and the estimate's quality into events,
@@ -74,6 +79,7 @@ class FlightState(Enum):
 class EventKind(IntEnum):
     """Kinds of transition, valued by priority (higher wins)."""
 
+    NOTICE = -1
     SUCCESS = 0
     ACTION = 1
     FAILURE = 2
@@ -97,6 +103,7 @@ class Event(Enum):
     TAKE_OFF_TIMEOUT = "F1"
     POOR_ESTIMATE = "F2"
     TARGET_LOST = "F3"
+    LANDING_PHASE = "P1"
 
     @property
     def kind(self) -> EventKind:
@@ -112,7 +119,16 @@ _KIND_OF_PREFIX = {
     "C": EventKind.CRITICAL,
     "S": EventKind.SUCCESS,
     "F": EventKind.FAILURE,
+    "P": EventKind.NOTICE,
 }
+
+
+class LandmarkSightings(Enum):
+    """``Supervisor.step(landmark_seen_at=NOT_REPORTED)``: the caller does not report
+    landmark sightings, so a soft land is Algorithm 1 alone (no search, retry or
+    fallback)."""
+
+    NOT_REPORTED = "not reported"
 
 
 def _build_transitions() -> dict[tuple[FlightState, Event], FlightState]:
@@ -124,6 +140,8 @@ def _build_transitions() -> dict[tuple[FlightState, Event], FlightState]:
         (s.TAKE_OFF, e.TAKE_OFF_TIMEOUT): s.HARD_LAND,
         (s.GO_TO_POINT, e.ARRIVED): s.HOVER,
         (s.TRACK, e.TARGET_LOST): s.HOVER,
+        (s.SOFT_LAND, e.TARGET_LOST): s.HOVER,
+        (s.SOFT_LAND, e.LANDING_PHASE): s.SOFT_LAND,
         (s.SOFT_LAND, e.LAND_DETECTED): s.REST,
         (s.HARD_LAND, e.LAND_DETECTED): s.REST,
     }
@@ -314,8 +332,14 @@ class Supervisor:
         estimate: StateEstimate | None,
         imu: ImuSample | None = None,
         target: TargetState | None = None,
+        landmark_seen_at: float | LandmarkSightings | None = LandmarkSightings.NOT_REPORTED,
     ) -> AttitudeThrustCommand:
-        """Advance to time t (s) with the latest estimate, IMU sample and target estimate."""
+        """Advance to time t (s) with the latest estimate, IMU sample and target estimate.
+
+        landmark_seen_at: sensed time (s) of the newest accepted landmark fix, None
+        when it was never seen; left NOT_REPORTED, a soft land trusts the estimate
+        alone (Algorithm 1).
+        """
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
         self._last_t = t
         problem = estimate_problem(estimate, t, self.config.estimate)
@@ -324,7 +348,17 @@ class Supervisor:
             self._latest = estimate
         if usable is not None:
             self._last_good = usable
-        inputs = ControlInputs(t=t, dt=dt, estimate=usable, imu=imu, target=target)
+        reported = landmark_seen_at is not LandmarkSightings.NOT_REPORTED
+        seen_at = None if isinstance(landmark_seen_at, LandmarkSightings) else landmark_seen_at
+        inputs = ControlInputs(
+            t=t,
+            dt=dt,
+            estimate=usable,
+            imu=imu,
+            target=target,
+            landmark_seen_at=None if seen_at is None else float(seen_at),
+            landmark_reported=reported,
+        )
         outcome = self.manoeuvre.step(inputs)
 
         triggers = [
@@ -335,10 +369,12 @@ class Supervisor:
         automatic = self._automatic_event(outcome.status)
         if automatic is not None:
             triggers.append(Trigger(automatic, outcome.reason))
+        if outcome.notice:
+            triggers.append(Trigger(Event.LANDING_PHASE, outcome.notice))
         if problem is not None and self.manoeuvre.needs_estimate:
             triggers.append(Trigger(Event.POOR_ESTIMATE, problem))
         transition = self.machine.fire(t, triggers)
-        if transition is None:
+        if transition is None or transition.trigger.event is Event.LANDING_PHASE:
             return outcome.command
         self.manoeuvre = self._enter(transition, t)
         return self.manoeuvre.step(replace(inputs, dt=0.0)).command
@@ -419,4 +455,5 @@ _SUCCESS_EVENTS = {
 _FAILURE_EVENTS = {
     FlightState.TAKE_OFF: Event.TAKE_OFF_TIMEOUT,
     FlightState.TRACK: Event.TARGET_LOST,
+    FlightState.SOFT_LAND: Event.TARGET_LOST,
 }

@@ -23,6 +23,7 @@ class PointMass:
         self.roll = self.pitch = 0.0
         self.specific_force_world = np.array([0.0, 0.0, vehicle.gravity_mps2])
         self.touchdown_speed: float | None = None
+        self.airborne = False
 
     def step(self, command: AttitudeThrustCommand, dt: float, push=(0.0, 0.0, 0.0)) -> None:
         """Advance dt (s) under a command and an extra world acceleration ``push`` (m/s²)."""
@@ -38,10 +39,13 @@ class PointMass:
         self.yaw += command.yaw_rate * dt
         floor = self.vehicle.rest_height_m
         if self.position[2] <= floor:
-            if self.velocity[2] < 0 and self.touchdown_speed is None:
-                self.touchdown_speed = float(-velocity_before[2])
+            if self.airborne:  # the vertical speed (m/s) of the latest contact after a flight
+                self.touchdown_speed = float(-self.velocity[2])
+                self.airborne = False
             self.position[2] = floor
             self.velocity = np.zeros(3)
+        else:
+            self.airborne = True
         self.specific_force_world = (self.velocity - velocity_before) / dt + np.array([0, 0, g])
 
     def estimate(self, t: float, sigma: float = 1e-3) -> StateEstimate:

@@ -5,43 +5,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from harness import DT, Harness
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from point_mass import PointMass
 
 from quadland.control.config import default_control_config
 from quadland.control.manoeuvres import TargetState
-from quadland.supervisor import Event, FlightState, OperatorCommand, Supervisor
+from quadland.supervisor import Event, FlightState
 
 CONFIG = default_control_config()
 VEHICLE = CONFIG.vehicle
-DT = 0.01
-
-
-class Harness:
-    def __init__(self, start=(0.0, 0.0, VEHICLE.rest_height_m)):
-        self.plant = PointMass(VEHICLE, position=start)
-        self.supervisor = Supervisor(CONFIG)
-        self.t = 0.0
-        self.commands = []
-
-    def fly(self, seconds, estimate_ok=True, target=None, until=None):
-        for _ in range(round(seconds / DT)):
-            estimate = self.plant.estimate(self.t) if estimate_ok else None
-            command = self.supervisor.step(
-                self.t, estimate, self.plant.imu(self.t), None if target is None else target(self.t)
-            )
-            self.commands.append((self.supervisor.state, command))
-            self.plant.step(command, DT)
-            self.t += DT
-            if until is not None and self.supervisor.state is until:
-                return
-
-    def submit(self, event, **kwargs):
-        self.supervisor.submit(OperatorCommand(event, source="test", **kwargs))
-
-    def events(self):
-        return [transition.trigger.event for transition in self.supervisor.history]
 
 
 def test_take_off_waypoints_and_soft_landing():

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -106,6 +107,60 @@ class SoftLandConfig(StrictModel):
     cut_ramp_per_s: float = Field(0.0, ge=0)
 
 
+class LandingBehaviourConfig(StrictModel):
+    """Search, retry and fallback around Algorithm 1, when the landmark's sightings are known.
+
+    Heights are above the landing surface from the resting height (m); speeds
+    in m/s; times in s. The landmark counts as *in view* while its newest
+    accepted fix is at most lost_after_s old. Soft land starts by descending
+    (Algorithm 1) only while the landmark is in view:
+
+    - search: over the site (within ``soft_land.r_max_m``) without the landmark
+      for search_after_s since the soft land began → climb toward
+      search_height_m at climb_speed_mps and fly an expanding square spiral
+      (legs search_spacing_m apart, within search_radius_m of the site) at
+      search_speed_mps; give up after search_timeout_s.
+    - retry: in view during the descent, then lost for lost_after_s above
+      blind_below_m (below it the marker is too close to be seen whole, so the
+      descent goes on, on flow and IMU) → climb to retry_height_m over the site
+      and wait up to retry_wait_s to see it again; at most max_retries (a wait
+      that ends unseen uses one).
+    - fallback when a search times out or the retries are spent:
+      ``land_in_place`` (descend where the vehicle is at descent_speed_mps on
+      flow and IMU, thrust cut and touchdown as usual) or ``hover`` (hold and
+      wait for the operator).
+
+    Below blind_below_m the descent is committed: if the state estimate is lost
+    there, the soft land finishes open loop at blind_thrust_fraction of the last
+    closed-loop thrust (level) until touchdown, instead of a hard land.
+    """
+
+    search_after_s: float = Field(1.0, gt=0)
+    search_height_m: float = Field(1.2, gt=0)
+    search_speed_mps: float = Field(0.3, gt=0)
+    search_spacing_m: float = Field(0.5, gt=0)
+    search_radius_m: float = Field(1.5, gt=0)
+    search_timeout_s: float = Field(20.0, gt=0)
+    climb_speed_mps: float = Field(0.3, gt=0)
+    lost_after_s: float = Field(0.5, gt=0)
+    blind_below_m: float = Field(0.2, ge=0)
+    retry_height_m: float = Field(0.8, gt=0)
+    retry_wait_s: float = Field(2.0, gt=0)
+    max_retries: int = Field(2, ge=0)
+    fallback: Literal["land_in_place", "hover"] = "land_in_place"
+    blind_thrust_fraction: float = Field(0.99, gt=0, le=1.0)
+
+    @model_validator(mode="after")
+    def _heights_are_ordered(self) -> LandingBehaviourConfig:
+        for name in ("search_height_m", "retry_height_m"):
+            if getattr(self, name) <= self.blind_below_m:
+                raise ValueError(
+                    f"{name} {getattr(self, name)} m must be above blind_below_m "
+                    f"{self.blind_below_m} m, or the landmark can never be seen from it"
+                )
+        return self
+
+
 class TouchdownConfig(StrictModel):
     """Touchdown: the IMU's z specific force exceeds accel_spike_mps2 (the floor's
     deceleration), or the vehicle rests: less than height_m above its resting
@@ -131,6 +186,7 @@ class ManoeuvreConfig(StrictModel):
     touchdown: TouchdownConfig
     waypoint_tolerance_m: float = Field(0.1, gt=0)
     target_lost_after_s: float = Field(0.5, gt=0)
+    landing: LandingBehaviourConfig = LandingBehaviourConfig()
 
 
 class ControlConfig(StrictModel):

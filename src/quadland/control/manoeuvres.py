@@ -1,5 +1,8 @@
 """Manoeuvres (§3.3, §4.4): take-off, hover, go-to/waypoints, tracking, soft and hard land.
 
+The soft land extends Algorithm 1 with a search, retries and a fallback
+(:class:`LandingPhase`) when it is told when the landmark was last seen.
+
 Each manoeuvre turns the current inputs into one attitude/thrust command and
 a status (running, succeeded, failed, with a reason); the supervisor decides
 what a success or a failure means. Closed-loop manoeuvres share one
@@ -22,6 +25,7 @@ from numpy.typing import ArrayLike
 
 from quadland.control.config import (
     ControlConfig,
+    LandingBehaviourConfig,
     SoftLandConfig,
     TouchdownConfig,
     VehicleLimits,
@@ -53,6 +57,9 @@ class ControlInputs:
     t: now (s); dt: since the previous step (s). estimate: None when there is
     no usable state estimate. imu: the latest IMU sample, for touchdown
     detection. target: the latest estimate of a tracked ground target.
+    landmark_seen_at: sensed time (s) of the newest accepted landmark fix, None
+    when never seen; landmark_reported: whether the caller reports sightings at
+    all (without them a soft land is Algorithm 1 alone, trusting the estimate).
     """
 
     t: float
@@ -60,13 +67,19 @@ class ControlInputs:
     estimate: StateEstimate | None
     imu: ImuSample | None = None
     target: TargetState | None = None
+    landmark_seen_at: float | None = None
+    landmark_reported: bool = False
 
 
 @dataclass(frozen=True)
 class ManoeuvreStep:
+    """One command, the status with its reason, and ``notice``: a change of phase
+    inside the manoeuvre with its reason ("" when none), for the supervisor's log."""
+
     command: AttitudeThrustCommand
     status: ManoeuvreStatus = ManoeuvreStatus.RUNNING
     reason: str = ""
+    notice: str = ""
 
 
 class Manoeuvre(Protocol):
@@ -122,6 +135,41 @@ def touchdown_reason(
 def cone_radius(height: float, config: SoftLandConfig) -> float:
     """Algorithm 1's cone: R(z) = z·R_min/z_min (m), capped at r_max, never negative."""
     return float(np.clip(height * config.r_min_m / config.z_min_m, 0.0, config.r_max_m))
+
+
+def square_spiral(spacing: float, radius: float) -> FloatArray:
+    """Corners (m, (N, 2), offsets from the centre) of an expanding square spiral.
+
+    Legs run east, north, west, south with lengths spacing, spacing, 2·spacing,
+    2·spacing, … so neighbouring legs are ``spacing`` apart; the spiral stops at
+    its last corner within ``radius`` (Chebyshev distance) and returns to the
+    centre, so the path can be flown again and again.
+    """
+    directions = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    corners = [np.zeros(2)]
+    leg = 0
+    while True:
+        corner = corners[-1] + directions[leg % 4] * spacing * (leg // 2 + 1)
+        if np.max(np.abs(corner)) > radius:
+            break
+        corners.append(corner)
+        leg += 1
+    corners.append(np.zeros(2))
+    return np.array(corners)
+
+
+def point_along(path: FloatArray, distance: float) -> FloatArray:
+    """The point (m) ``distance`` (m) along a polyline that ends where it starts,
+    flown over and over (its start for an empty path)."""
+    legs = np.diff(path, axis=0)
+    lengths = np.linalg.norm(legs, axis=1)
+    total = float(lengths.sum())
+    if total <= 0.0:
+        return path[0].copy()
+    along = distance % total
+    ends = np.cumsum(lengths)
+    index = min(int(np.searchsorted(ends, along, side="right")), len(legs) - 1)
+    return path[index] + legs[index] * (along - (ends[index] - lengths[index])) / lengths[index]
 
 
 class MotorsOff:
@@ -300,6 +348,19 @@ class Track(_ClosedLoop):
         return ManoeuvreStep(self.fly_to(inputs, estimate, setpoint))
 
 
+#: Deceleration (m/s²) of the climb set-point as it reaches its target height.
+_CLIMB_DECELERATION_MPS2 = 0.5
+
+
+class LandingPhase(Enum):
+    """Where a soft land is (:class:`~quadland.control.config.LandingBehaviourConfig`)."""
+
+    DESCEND = "descend"
+    SEARCH = "search"
+    RETRY = "retry"
+    LAND_IN_PLACE = "land_in_place"
+
+
 class SoftLand(_ClosedLoop):
     """Algorithm 1, descend and correct, then an open-loop thrust cut and touchdown.
 
@@ -309,6 +370,16 @@ class SoftLand(_ClosedLoop):
     to a fraction of the last closed-loop thrust, falling at a set rate (open
     loop; roll and pitch keep holding the site) until a touchdown is detected,
     which is the success.
+
+    When the landmark's sightings are reported (``ControlInputs.landmark_reported``)
+    the descent also waits for the landmark to be in view, and the phases of
+    :class:`LandingPhase` search for it, retry when it is lost and fall back
+    when it does not come back; each change of phase is a ``notice``, and the
+    hover fallback a failure (the supervisor hovers). Heights climb and fall
+    continuously, never jump. Touchdown is not looked for while climbing (a
+    climb's thrust would read as a floor's push). Below ``blind_below_m`` the
+    descent is committed: an estimate lost there ends it open loop (see
+    :class:`~quadland.control.config.LandingBehaviourConfig`).
     """
 
     def __init__(
@@ -320,6 +391,7 @@ class SoftLand(_ClosedLoop):
     ) -> None:
         super().__init__(controller, config.manoeuvres.hard_land_thrust_fraction)
         self.config = config
+        self.landing: LandingBehaviourConfig = config.manoeuvres.landing
         self.site = np.asarray(site, dtype=float).reshape(3)
         self.yaw = yaw
         self.height_setpoint: float | None = None
@@ -327,6 +399,18 @@ class SoftLand(_ClosedLoop):
         self.pauses = 0
         self.cut_t: float | None = None
         self.cut_thrust = 0.0
+        self.cut_fraction = config.manoeuvres.soft_land.cut_thrust_fraction
+        self.cut_ramp_per_s = config.manoeuvres.soft_land.cut_ramp_per_s
+        self.last_height: float | None = None
+        self.phase = LandingPhase.DESCEND
+        self.phase_t = 0.0
+        self.retries = 0
+        self.seen_in_attempt = False
+        self.wait_start: float | None = None
+        self.place = self.site[:2].copy()
+        self.search_path = self.site[:2] + square_spiral(
+            self.landing.search_spacing_m, self.landing.search_radius_m
+        )
 
     @property
     def needs_estimate(self) -> bool:  # type: ignore[override]
@@ -339,23 +423,28 @@ class SoftLand(_ClosedLoop):
         return height_above(float(estimate.position[2]), float(self.site[2]), self.config.vehicle)
 
     def _cut_command(self, inputs: ControlInputs) -> AttitudeThrustCommand:
-        """Open-loop thrust; roll and pitch still hold the site horizontally when an
-        estimate is available (level otherwise)."""
-        soft_land = self.config.manoeuvres.soft_land
+        """Open-loop thrust; roll and pitch still hold the landing point horizontally
+        when an estimate is available (level otherwise)."""
         assert self.cut_t is not None
         elapsed = inputs.t - self.cut_t
-        fraction = max(soft_land.cut_thrust_fraction - soft_land.cut_ramp_per_s * elapsed, 0.0)
+        fraction = max(self.cut_fraction - self.cut_ramp_per_s * elapsed, 0.0)
         thrust = self.cut_thrust * fraction
         if inputs.estimate is None:
             return level_command(inputs.t, thrust)
-        hold = np.array([self.site[0], self.site[1], inputs.estimate.position[2]])
+        hold = np.array([*self._landing_point(), inputs.estimate.position[2]])
         attitude = self.fly_to(inputs, inputs.estimate, Setpoint(position=hold, yaw=self.yaw))
         return replace(attitude, thrust=thrust)
+
+    def _landing_point(self) -> FloatArray:
+        """Where it descends to (m, {W}, x and y): the site, or where it landed in place."""
+        return self.place if self.phase is LandingPhase.LAND_IN_PLACE else self.site[:2]
 
     def step(self, inputs: ControlInputs) -> ManoeuvreStep:
         estimate = inputs.estimate
         height = self._height(estimate)
-        landed = touchdown_reason(
+        # climbing to search or retry, a thrust rise is no touchdown
+        climbing = self.phase in (LandingPhase.SEARCH, LandingPhase.RETRY)
+        landed = None if climbing else touchdown_reason(
             inputs.imu, inputs.estimate, height, self.config.manoeuvres.touchdown
         )
         if landed is not None:
@@ -363,24 +452,186 @@ class SoftLand(_ClosedLoop):
         if self.cut_t is not None:
             return ManoeuvreStep(self._cut_command(inputs))
         if estimate is None or height is None:
+            if self._committed():
+                # estimate lost in the last centimetres: finish the descent open loop
+                self._cut(inputs.t, self.landing.blind_thrust_fraction, 0.0)
+                return ManoeuvreStep(self._cut_command(inputs))
             return self.blind_step(inputs)
+        self.last_height = height
         soft_land = self.config.manoeuvres.soft_land
         if height <= soft_land.z_min_m:
-            self.cut_t = inputs.t
-            self.cut_thrust = self.controller.last_thrust
+            self._cut(inputs.t, soft_land.cut_thrust_fraction, soft_land.cut_ramp_per_s)
             return ManoeuvreStep(self._cut_command(inputs))
+        in_view = self._in_view(inputs)
         if self.height_setpoint is None:
             self.height_setpoint = height
-        horizontal_error = float(np.hypot(*(self.site[:2] - estimate.position[:2])))
+            self.phase_t = inputs.t
+            self.seen_in_attempt = in_view
+        notice = ""
+        if inputs.landmark_reported:
+            notice, failure = self._supervise(inputs, estimate, height, in_view)
+            if failure:
+                hold = Setpoint(position=np.asarray(estimate.position, dtype=float), yaw=self.yaw)
+                command = self.fly_to(inputs, estimate, hold)
+                return ManoeuvreStep(command, ManoeuvreStatus.FAILED, failure)
+        setpoint = self._setpoint(inputs, estimate, height, in_view)
+        return ManoeuvreStep(self.fly_to(inputs, estimate, setpoint), notice=notice)
+
+    def _committed(self) -> bool:
+        """Descending, last known below the blind height: too low to climb back safely."""
+        return (
+            self.phase in (LandingPhase.DESCEND, LandingPhase.LAND_IN_PLACE)
+            and self.last_height is not None
+            and self.last_height <= self.landing.blind_below_m
+        )
+
+    def _cut(self, t: float, fraction: float, ramp_per_s: float) -> None:
+        """Go open loop from now: thrust ``fraction`` of the last closed-loop thrust,
+        falling by ``ramp_per_s`` (fraction per second)."""
+        self.cut_t = t
+        self.cut_thrust = self.controller.last_thrust
+        self.cut_fraction, self.cut_ramp_per_s = fraction, ramp_per_s
+
+    # ------------------------------------------------------------ set-points
+    def _setpoint(
+        self, inputs: ControlInputs, estimate: StateEstimate, height: float, in_view: bool
+    ) -> Setpoint:
+        """This phase's set-point; moves the height set-point on."""
+        assert self.height_setpoint is not None
+        landing = self.landing
+        if self.phase is LandingPhase.SEARCH:
+            climb = self._climb_toward(landing.search_height_m, inputs.dt)
+            distance = landing.search_speed_mps * (inputs.t - self.phase_t)
+            # no horizontal feed-forward: its jumps at the corners tilt the vehicle
+            # sharply, and the optical flow loses its features
+            point = point_along(self.search_path, distance)
+            velocity = np.array([0.0, 0.0, climb])
+            return Setpoint(position=self._goal(point), yaw=self.yaw, velocity=velocity)
+        if self.phase is LandingPhase.RETRY:
+            climb = self._climb_toward(landing.retry_height_m, inputs.dt)
+            velocity = np.array([0.0, 0.0, climb])
+            return Setpoint(position=self._goal(self.site[:2]), yaw=self.yaw, velocity=velocity)
+        soft_land = self.config.manoeuvres.soft_land
+        point = self._landing_point()
+        horizontal_error = float(np.hypot(*(point - estimate.position[:2])))
         inside = horizontal_error <= cone_radius(height, soft_land)
-        if inside:
+        may_descend = (
+            not inputs.landmark_reported
+            or self.phase is LandingPhase.LAND_IN_PLACE
+            or in_view
+            or height <= landing.blind_below_m
+        )
+        if inside and may_descend:
             self.height_setpoint -= soft_land.descent_speed_mps * inputs.dt
-        elif self.descending:
+        elif self.descending and not inside:
             self.pauses += 1
         self.descending = inside
-        goal = self.site + np.array([0.0, 0.0, self.config.vehicle.rest_height_m])
-        goal[2] += self.height_setpoint
-        return ManoeuvreStep(self.fly_to(inputs, estimate, Setpoint(position=goal, yaw=self.yaw)))
+        return Setpoint(position=self._goal(point), yaw=self.yaw)
+
+    def _climb_toward(self, height: float, dt: float) -> float:
+        """Raise the height set-point toward ``height`` (m), never lowering it, at the
+        climb speed, braking at ``_CLIMB_DECELERATION_MPS2`` to stop there (so the
+        vehicle does not overshoot); returns the set-point's vertical speed (m/s,
+        the feed-forward)."""
+        assert self.height_setpoint is not None
+        remaining = height - self.height_setpoint
+        if remaining <= 0.0:
+            return 0.0
+        braking = float(np.sqrt(2.0 * _CLIMB_DECELERATION_MPS2 * remaining))
+        speed = min(self.landing.climb_speed_mps, braking)
+        self.height_setpoint = min(self.height_setpoint + speed * dt, height)
+        return speed
+
+    def _goal(self, point: FloatArray) -> FloatArray:
+        """The set-point (m, {W}) over a horizontal point at the height set-point."""
+        assert self.height_setpoint is not None
+        surface = float(self.site[2]) + self.config.vehicle.rest_height_m
+        return np.array([point[0], point[1], surface + self.height_setpoint])
+
+    # --------------------------------------------------------------- phases
+    def _in_view(self, inputs: ControlInputs) -> bool:
+        seen = inputs.landmark_seen_at
+        return seen is not None and inputs.t - seen <= self.landing.lost_after_s
+
+    def _seen_since_phase(self, inputs: ControlInputs, in_view: bool) -> bool:
+        seen = inputs.landmark_seen_at
+        return in_view and seen is not None and seen >= self.phase_t
+
+    def _enter(self, phase: LandingPhase, t: float, in_view: bool = False) -> None:
+        self.phase, self.phase_t = phase, t
+        self.seen_in_attempt = in_view
+        self.wait_start = None
+
+    def _supervise(
+        self, inputs: ControlInputs, estimate: StateEstimate, height: float, in_view: bool
+    ) -> tuple[str, str]:
+        """Change phase if the landmark's sightings call for it: (notice, failure reason)."""
+        landing, t = self.landing, inputs.t
+        if self.phase is LandingPhase.DESCEND:
+            if in_view or height <= landing.blind_below_m:
+                self.seen_in_attempt = self.seen_in_attempt or in_view
+                return "", ""
+            seen = inputs.landmark_seen_at
+            unseen_for = t - max(self.phase_t, -np.inf if seen is None else seen)
+            if self.seen_in_attempt:
+                if unseen_for > landing.lost_after_s:
+                    why = f"landmark lost for {unseen_for:.2f} s at height {height:.2f} m"
+                    return self._retry_or_fall_back(t, estimate, why)
+                return "", ""
+            offset = float(np.hypot(*(self.site[:2] - estimate.position[:2])))
+            if offset <= self.config.manoeuvres.soft_land.r_max_m and (
+                unseen_for > landing.search_after_s
+            ):
+                self._enter(LandingPhase.SEARCH, t)
+                return (
+                    f"search: landmark not seen for {unseen_for:.2f} s over the site; climbing "
+                    f"to {landing.search_height_m:.2f} m, spiral within "
+                    f"{landing.search_radius_m:.2f} m at {landing.search_speed_mps:.2f} m/s"
+                ), ""
+            return "", ""
+        if self.phase is LandingPhase.SEARCH:
+            if self._seen_since_phase(inputs, in_view):
+                elapsed = t - self.phase_t
+                self._enter(LandingPhase.DESCEND, t, in_view=True)
+                return f"descend: the search found the landmark after {elapsed:.2f} s", ""
+            if t - self.phase_t > landing.search_timeout_s:
+                why = f"the search found no landmark in {landing.search_timeout_s:.1f} s"
+                return self._fall_back(t, estimate, why)
+            return "", ""
+        if self.phase is LandingPhase.RETRY:
+            if self._seen_since_phase(inputs, in_view):
+                self._enter(LandingPhase.DESCEND, t, in_view=True)
+                return (
+                    f"descend: landmark seen again on retry {self.retries}/{landing.max_retries}"
+                ), ""
+            assert self.height_setpoint is not None
+            if self.height_setpoint >= landing.retry_height_m and self.wait_start is None:
+                self.wait_start = t
+            if self.wait_start is not None and t - self.wait_start > landing.retry_wait_s:
+                why = f"landmark not seen for {landing.retry_wait_s:.1f} s at the retry height"
+                return self._retry_or_fall_back(t, estimate, why)
+        return "", ""
+
+    def _retry_or_fall_back(self, t: float, estimate: StateEstimate, why: str) -> tuple[str, str]:
+        landing = self.landing
+        if self.retries >= landing.max_retries:
+            return self._fall_back(t, estimate, f"{why}; {landing.max_retries} retries spent")
+        self.retries += 1
+        self._enter(LandingPhase.RETRY, t)
+        return (
+            f"retry {self.retries}/{landing.max_retries}: {why}; climbing to "
+            f"{landing.retry_height_m:.2f} m over the site"
+        ), ""
+
+    def _fall_back(self, t: float, estimate: StateEstimate, why: str) -> tuple[str, str]:
+        if self.landing.fallback == "hover":
+            return "", f"hover: {why}; holding for the operator"
+        self.place = np.asarray(estimate.position[:2], dtype=float).copy()
+        self._enter(LandingPhase.LAND_IN_PLACE, t)
+        return (
+            f"land in place: {why}; descending on flow and IMU at "
+            f"({self.place[0]:.2f}, {self.place[1]:.2f}) m"
+        ), ""
 
 
 class HardLand:

@@ -43,6 +43,22 @@ manoeuvres:
     rest_speed_mps: 0.05          # ...while sinking slower than this
   waypoint_tolerance_m: 0.1
   target_lost_after_s: 0.5
+  landing:                        # search, retry, fallback around Algorithm 1 (config.py explains)
+    search_after_s: 1.0           # over the site this long without the landmark: search
+    search_height_m: 1.2          # climb here to search (footprint ≈ ±0.9 m × ±0.8 m at 1.2 m)
+    search_speed_mps: 0.3         # along the expanding square spiral
+    search_spacing_m: 0.5         # between spiral legs, well inside the footprint
+    search_radius_m: 1.5          # spiral stays within this of the site
+    search_timeout_s: 20.0        # then the fallback
+    climb_speed_mps: 0.3          # to the search or retry height
+    lost_after_s: 0.5             # landmark not seen this long: lost
+    blind_below_m: 0.2            # below this the marker is too close to see: keep descending
+    retry_height_m: 0.8           # climb back here over the site when lost during descent
+    retry_wait_s: 2.0             # wait this long there for the landmark
+    max_retries: 2                # then the fallback
+    fallback: land_in_place       # or hover: hold and wait for the operator
+    blind_thrust_fraction: 0.99   # estimate lost below blind_below_m: finish open loop at this
+                                  # fraction of the last thrust (≈ the descent speed at contact)
 
 estimate:
   max_position_variance_m2: 1.0

@@ -1,0 +1,157 @@
+"""Search, retry and fallback of the soft land, closed loop on the simulated camera and IMU.
+
+Each flight is the demo's world and vehicle with a short mission and a
+scripted fault; it is scored against ground truth by :func:`fly`. The
+pipeline is told when the landmark was last seen (the sensed time of the
+newest fix the EKF accepted) by :class:`ReportingPipeline` below, until the
+pipeline passes it to the supervisor itself.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+import quadland.flight
+from quadland.config import model_from_data
+from quadland.flight import FlightResult, fly
+from quadland.messages import LandmarkFix
+from quadland.pipeline import Pipeline
+from quadland.sim.scenarios import Scenario, load_scenario
+
+
+class ReportingPipeline(Pipeline):
+    """The pipeline, reporting to the supervisor when the EKF last accepted a landmark fix."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.landmark_seen_at: float | None = None
+        self.fix_times: list[float] = []
+        update, step = self.ekf.try_update, self.supervisor.step
+
+        def tracked_update(measurement):
+            record = update(measurement)
+            accepted = record is not None and record.status not in ("rejected", "stale")
+            if isinstance(measurement, LandmarkFix) and accepted:
+                self.fix_times.append(measurement.t)
+                self.landmark_seen_at = max(measurement.t, self.landmark_seen_at or -math.inf)
+            return record
+
+        def reporting_step(t, estimate, imu=None, target=None):
+            return step(t, estimate, imu, target, landmark_seen_at=self.landmark_seen_at)
+
+        self.ekf.try_update = tracked_update  # type: ignore[method-assign]
+        self.supervisor.step = reporting_step  # type: ignore[method-assign]
+
+
+class TruthRecorder:
+    """A flight recorder keeping only ground truth: times (s) and positions (m, {W})."""
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.positions: list[np.ndarray] = []
+
+    def on_truth(self, truth) -> None:
+        self.times.append(truth.t)
+        self.positions.append(np.asarray(truth.position, dtype=float))
+
+    def __getattr__(self, name: str):
+        return lambda *args, **kwargs: None
+
+    def heights(self, start: float, end: float) -> np.ndarray:
+        """True heights (m) sampled in [start, end] (s)."""
+        times = np.array(self.times)
+        return np.array(self.positions)[(times >= start) & (times <= end), 2]
+
+
+@pytest.fixture
+def reporting(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(quadland.flight, "Pipeline", ReportingPipeline)
+
+
+def landing_flight(
+    duration_s: float, mission: list[dict[str, Any]], faults: list[dict[str, Any]]
+) -> Scenario:
+    """The demo's world, vehicle and sensors with another mission and faults."""
+    demo, _ = load_scenario("demo")
+    data = demo.model_dump(mode="json")
+    data.update(duration_s=duration_s, faults=faults)
+    data["source"]["mission"] = mission
+    return model_from_data(data, Scenario, "landing behaviour flight")
+
+
+def notices(result: FlightResult) -> list[tuple[float, str]]:
+    """(t, reason) of the soft land's changes of phase (P1)."""
+    return [(t, reason) for t, _, _, event, reason in result.transitions if event == "P1"]
+
+
+def phases(result: FlightResult) -> list[str]:
+    """The phases entered, in order: the reason's first word(s) before the colon."""
+    return [reason.split(":")[0] for _, reason in notices(result)]
+
+
+TAKE_OFF_AND_LAND = [{"t": 0.5, "command": "take_off"}, {"t": 6.0, "command": "soft_land"}]
+
+
+@pytest.mark.slow
+def test_landmark_hidden_during_the_descent_retries_then_lands_on_the_pad(reporting) -> None:
+    hidden = {"kind": "landmark_hidden", "marker": 0, "start_s": 6.8, "end_s": 8.5}
+    truth = TruthRecorder()
+    result = fly(landing_flight(16.0, TAKE_OFF_AND_LAND, [hidden]), recorder=truth)
+    print("retry:", result.landing_error_m, result.touchdown_speed_mps, notices(result))
+    assert phases(result) == ["retry 1/2", "descend"]
+    (retry_t, _), (again_t, _) = notices(result)
+    assert 6.8 - 0.2 + 0.5 < retry_t < 8.5  # lost for lost_after_s after its last fix
+    assert 8.5 < again_t < 9.0  # seen again soon after it reappears
+    # it climbed back toward the retry height, then came down again
+    climbed = truth.heights(retry_t, again_t)
+    assert climbed.max() > truth.heights(retry_t - 0.05, retry_t).min() + 0.1
+    assert result.success(), result
+    assert result.landing_error_m < 0.1
+    assert [target for _, _, target, _, _ in result.transitions][-1] == "rest"
+
+
+@pytest.mark.slow
+def test_landmark_gone_for_good_spends_the_retries_then_lands_in_place(reporting) -> None:
+    hidden = {"kind": "landmark_hidden", "marker": 0, "start_s": 6.5}
+    truth = TruthRecorder()
+    result = fly(landing_flight(20.0, TAKE_OFF_AND_LAND, [hidden]), recorder=truth)
+    print("fallback:", result.landing_error_m, result.touchdown_speed_mps, notices(result))
+    assert phases(result) == ["retry 1/2", "retry 2/2", "land in place"]
+    retry_t, fallback_t = notices(result)[0][0], notices(result)[-1][0]
+    assert "2 retries spent" in notices(result)[-1][1]
+    # the second retry and the fallback each follow a full wait at the retry height
+    assert fallback_t - retry_t > 2 * 2.0
+    assert truth.heights(fallback_t - 2.0, fallback_t).min() > 0.7
+    assert result.landed and result.upright
+    assert result.touchdown_speed_mps <= 0.3
+    assert result.landing_error_m < 0.3  # on flow and IMU alone for ~10 s
+    assert result.final_state == "rest"
+
+
+@pytest.mark.slow
+def test_pad_out_of_view_over_the_site_is_searched_for_then_landed_on(reporting) -> None:
+    # The pad is out of view when the soft land begins and for 4 s after. (A
+    # camera dropout instead would also starve the optical flow, and the EKF's
+    # freshness rule would call for a hard land; flying back to the pad from
+    # 1 m away on flow alone loses the flow at the go-to's cruise speed.)
+    hidden = {"kind": "landmark_hidden", "marker": 0, "start_s": 5.0, "end_s": 10.0}
+    truth = TruthRecorder()
+    result = fly(landing_flight(18.0, TAKE_OFF_AND_LAND, [hidden]), recorder=truth)
+    print("search:", result.landing_error_m, result.touchdown_speed_mps, notices(result))
+    assert phases(result) == ["search", "descend"]
+    (search_t, _), (found_t, found) = notices(result)
+    assert 6.0 + 1.0 < search_t < 7.5  # search_after_s over the site without it
+    assert 10.0 < found_t < 10.5 and "the search found the landmark" in found
+    # it climbed toward the search height, never above it, and flew the spiral
+    searching = truth.heights(search_t, found_t)
+    assert searching.max() > 0.95
+    assert searching.max() < 1.2 + 0.1
+    times = np.array(truth.times)
+    spiral = np.array(truth.positions)[(times >= search_t) & (times <= found_t), :2]
+    assert np.linalg.norm(spiral, axis=1).max() > 0.3
+    assert result.success(), result
+    assert result.landing_error_m < 0.1
