@@ -15,6 +15,9 @@ ink and the marker would break into speckle. With a bright pixel in the block
 
 from __future__ import annotations
 
+import itertools
+
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -48,33 +51,28 @@ def partitioned_threshold(
     lens fold) are background. ``midpoint_floor`` raises a block's threshold
     to at least (darkest + brightest)/2 of its valid pixels (see above).
     """
-    gray = np.asarray(gray)
+    gray = np.ascontiguousarray(gray, dtype=np.uint8)
     rows, cols = gray.shape
     blocks = int(max(1, min(blocks, rows, cols)))
     row_edges, col_edges = _block_edges(rows, blocks), _block_edges(cols, blocks)
-    values = gray.astype(np.float32)
-    weights = np.ones_like(values) if valid is None else valid.astype(np.float32)
-    sums = np.add.reduceat(np.add.reduceat(values * weights, row_edges[:-1], 0), col_edges[:-1], 1)
-    counts = np.add.reduceat(np.add.reduceat(weights, row_edges[:-1], 0), col_edges[:-1], 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        # A block with no valid pixel gets threshold −inf: nothing there is foreground.
-        thresholds = np.where(counts > 0, sums / np.maximum(counts, 1.0) - offset, -np.inf)
-    if midpoint_floor:
-        darkest = np.where(weights > 0, values, np.inf)
-        brightest = np.where(weights > 0, values, -np.inf)
-        low = np.minimum.reduceat(
-            np.minimum.reduceat(darkest, row_edges[:-1], 0), col_edges[:-1], 1
-        )
-        high = np.maximum.reduceat(
-            np.maximum.reduceat(brightest, row_edges[:-1], 0), col_edges[:-1], 1
-        )
-        with np.errstate(invalid="ignore"):
-            midpoint = np.where(counts > 0, 0.5 * (low + high), -np.inf)
-        thresholds = np.maximum(thresholds, midpoint)
-    per_pixel = np.repeat(
-        np.repeat(thresholds, np.diff(row_edges), axis=0), np.diff(col_edges), axis=1
-    )
-    foreground = values <= per_pixel
-    if valid is not None:
-        foreground &= valid
-    return foreground.astype(np.uint8) * np.uint8(255)
+    mask = None if valid is None else np.where(valid, np.uint8(255), np.uint8(0))
+    binary = np.zeros((rows, cols), dtype=np.uint8)
+    for r0, r1 in itertools.pairwise(row_edges):
+        for c0, c1 in itertools.pairwise(col_edges):
+            block = gray[r0:r1, c0:c1]
+            block_mask = None if mask is None else mask[r0:r1, c0:c1]
+            if block_mask is not None and not block_mask.any():
+                continue  # no valid pixel: nothing here is foreground
+            threshold = cv2.mean(block, block_mask)[0] - offset
+            if midpoint_floor:
+                low, high, _, _ = cv2.minMaxLoc(block, block_mask)
+                threshold = max(threshold, 0.5 * (low + high))
+            # gray ≤ threshold ⇔ gray < floor(threshold) + 1 for integer gray levels.
+            limit = np.floor(threshold) + 1.0
+            if limit <= 0:
+                continue
+            out = binary[r0:r1, c0:c1]
+            cv2.threshold(block, limit - 0.5, 255, cv2.THRESH_BINARY_INV, dst=out)
+            if block_mask is not None:
+                cv2.bitwise_and(out, block_mask, dst=out)
+    return binary
