@@ -86,3 +86,12 @@ def test_holds_position_on_flow_while_the_landmark_is_hidden() -> None:
     assert [target for _, _, target, _, _ in result.transitions] == [
         "take_off", "hover", "soft_land", "rest",
     ]  # fmt: skip
+
+
+@pytest.mark.slow
+def test_lands_on_a_platform_moving_at_half_a_metre_per_second() -> None:
+    scenario, base_dir = load_scenario("moving")
+    result = fly(scenario, base_dir)
+    assert result.success(), result
+    # Scored where it touched down, relative to where the pad was at that moment.
+    assert result.landing_error_m < 0.10

@@ -24,12 +24,15 @@ from quadland.operator.script import ScriptSource
 from quadland.pipeline import FlightRecorder, Pipeline, PipelineStats
 from quadland.sim.scenarios import PipelineSource, Scenario
 from quadland.sim.simulator import SimulationSink, Simulator
+from quadland.sim.world import World
 from quadland.supervisor import FlightState
 from quadland.vehicles.base import VehicleBackend
 from quadland.vehicles.sim import SimBackend
 
 ProgressCallback = Callable[[int, int], None]
 
+#: Height above which the vehicle is surely flying, not bouncing on its legs, m.
+_CLEAR_OF_GROUND_M = 0.05
 #: Tilt beyond which a vehicle on the ground counts as tipped over, rad.
 _TIPPED_OVER_RAD = math.radians(45.0)
 
@@ -38,9 +41,9 @@ _TIPPED_OVER_RAD = math.radians(45.0)
 class FlightResult:
     """One flight, scored against ground truth.
 
-    landing_error_m: horizontal distance of the resting vehicle from the pad,
-    in the landmark's frame (NaN if it never landed); touchdown_speed_mps: vertical speed at the
-    first ground contact after take-off; estimation_rms_m: RMS of the
+    landing_error_m: horizontal distance from the pad where the vehicle touched
+    down, in the landmark's frame at that moment (NaN if it never landed);
+    touchdown_speed_mps: vertical speed at that contact; estimation_rms_m: RMS of the
     estimate's position error per axis over the airborne control steps with
     a valid estimate; time_in_state_s: time per supervisor state;
     onboard_cpu_fraction: CPU time of the onboard pipeline (its thread, less the
@@ -102,15 +105,14 @@ def fly(
     truth_sinks = [sink for sink in (_TruthForwarder(recorder) if recorder else None,) if sink]
     backend = SimBackend(simulator, sinks=[*truth_sinks, *([recording] if recording else [])])
     pipeline = Pipeline(simulator.camera, source.pipeline, base_dir, recorder)
-    # The pipeline estimates in the landmark's frame {L}: score it there.
-    rotation_wl, position_wl = simulator.world.marker_pose(0, 0.0)
     errors: list[FloatArray] = []
     states: list[str] = []
 
     def score_step(t: float) -> None:
         state = pipeline.supervisor.state
         states.append(state.value)
-        truth_in_landmark = rotation_wl.T @ (backend.truths[-1].position - position_wl)
+        truth = backend.truths[-1]
+        truth_in_landmark = in_landmark_frame(simulator.world, truth.position, truth.t)
         if state.airborne and pipeline.ekf.initialised and pipeline.ekf.quality().valid:
             errors.append(pipeline.ekf.estimate().position - truth_in_landmark)
 
@@ -123,11 +125,19 @@ def fly(
     )  # fmt: skip
     wall = time.perf_counter() - wall_start
     cpu = time.process_time() - cpu_start
-    final_in_landmark = rotation_wl.T @ (backend.truths[-1].position - position_wl)
     return _score(
-        source, backend, pipeline, states, errors, final_in_landmark, period, steps * period,
+        source, backend, simulator.world, pipeline, states, errors, period, steps * period,
         wall, cpu,
     )  # fmt: skip
+
+
+def in_landmark_frame(world: World, position: FloatArray, t: float) -> FloatArray:
+    """A world position (m) in the frame {L} of the world's first marker at time t (s).
+
+    The pipeline estimates in {L}; on a moving platform {L} moves with it.
+    """
+    rotation_wl, position_wl = world.marker_pose(0, t)
+    return rotation_wl.T @ (position - position_wl)
 
 
 def pipeline_source(scenario: Scenario) -> PipelineSource:
@@ -192,10 +202,10 @@ class _TruthForwarder:
 def _score(
     source: PipelineSource,
     backend: SimBackend,
+    world: World,
     pipeline: Pipeline,
     states: list[str],
     errors: list[FloatArray],
-    final_in_landmark: FloatArray,
     period: float,
     sim_time: float,
     wall: float,
@@ -206,17 +216,24 @@ def _score(
     velocities = np.array([truth.velocity[2] for truth in truths])
     airborne_seen = np.flatnonzero(~on_ground)
     touchdown_speed = math.nan
-    if airborne_seen.size:
-        after = np.flatnonzero(on_ground[airborne_seen[0] :])
+    # The landing is the first contact after the vehicle was last well clear of
+    # the ground (a bounce is part of it); score it where it touched down,
+    # relative to where the pad was then (a pad may move on, the vehicle stays).
+    heights = np.array([truth.position[2] for truth in truths])
+    clear = np.flatnonzero(heights > _CLEAR_OF_GROUND_M)
+    contact = len(truths) - 1
+    if clear.size:
+        after = np.flatnonzero(on_ground[clear[-1] :])
         if after.size:
-            contact = airborne_seen[0] + after[0]
-            touchdown_speed = float(max(-velocities[max(contact - 1, 0)], 0.0))
+            contact = int(clear[-1] + after[0])
+            touchdown_speed = float(max(-velocities[contact - 1], 0.0))
     final = truths[-1]
     pad = np.asarray(source.pipeline.landing_site_m, dtype=float)
     landed = bool(
         final.on_ground and airborne_seen.size and pipeline.supervisor.state is FlightState.REST
     )
-    offset = final_in_landmark[:2] - pad[:2]
+    touchdown = truths[contact]
+    offset = in_landmark_frame(world, touchdown.position, touchdown.t)[:2] - pad[:2]
     upright = bool(final.rotation[2, 2] > math.cos(_TIPPED_OVER_RAD))
     time_in_state: dict[str, float] = {}
     for state in states:

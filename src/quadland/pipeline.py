@@ -60,8 +60,9 @@ Vector3 = tuple[float, float, float]
 
 #: Camera measurements reach the filter 50–80 ms after they were sensed
 #: (exposure, delivery, processing): the original's 0.1 s freshness limit
-#: would call the estimate stale after a single missed frame.
-_LATENCY_AWARE_QUALITY = QualityConfig(max_measurement_age=0.3)
+#: would call the estimate stale after a single missed frame; half a second of
+#: IMU dead reckoning from a fresh fix drifts by millimetres.
+_LATENCY_AWARE_QUALITY = QualityConfig(max_measurement_age=0.5)
 
 #: How long IMU samples are kept for averaging the gyro over a frame interval, s.
 _IMU_HISTORY_S = 0.5

@@ -61,9 +61,10 @@ def test_circling_platform_starts_at_its_pose_and_drives_forward_on_the_circle(
     times = np.linspace(0.0, 6.0, 13)
     positions = np.array([world.platform_pose(t)[0] for t in times])
     np.testing.assert_allclose(np.linalg.norm(positions[:, :2] - center, axis=1), radius)
-    # Speed r·|ω| along the heading, which turns at ω.
+    # Speed r·|ω| along the heading, which turns at ω (after t = 0: before it, the
+    # platform waits at its start pose).
     step = 1e-5
-    for t in times:
+    for t in times[1:]:
         (after, _), (before, _) = world.platform_pose(t + step), world.platform_pose(t - step)
         velocity = (after - before)[:2] / (2 * step)
         _, yaw = world.platform_pose(t)
@@ -205,3 +206,16 @@ def test_marker_surface_reads_from_yaml() -> None:
     )
     config = model_from_data(yaml.safe_load(text), WorldConfig, "world")
     assert config.markers[0].surface == "platform"
+
+
+def test_linear_platform_waits_then_speeds_up_then_cruises() -> None:
+    from quadland.sim.world import LinearMotion
+
+    motion = LinearMotion(kind="linear", velocity_mps=(0.5, 0.0), start_s=2.0,
+                          acceleration_mps2=0.5)  # fmt: skip
+    np.testing.assert_allclose(motion.displacement(1.0), [0.0, 0.0])
+    np.testing.assert_allclose(motion.displacement(2.5), [0.5 * 0.5 * 0.25, 0.0])  # ½at²
+    # After the 1 s ramp it cruises: 0.25 m covered in the ramp, then 0.5 m/s.
+    np.testing.assert_allclose(motion.displacement(5.0), [0.25 + 0.5 * 2.0, 0.0])
+    at_once = LinearMotion(kind="linear", velocity_mps=(0.0, -1.0), start_s=1.0)
+    np.testing.assert_allclose(at_once.displacement(3.0), [0.0, -2.0])

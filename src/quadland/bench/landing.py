@@ -7,6 +7,12 @@ the wind (mean up to 0.5 m/s, gusts of σ 0.2–0.7 m/s, peaks near 2 m/s) and
 every sensor's noise. Trial ``k`` of seed ``s`` uses the seed ``s·100003 + k``,
 so one trial can be replayed alone (:func:`trial_scenario`).
 
+Two variants fly beside the default mission: ``moving`` (the shipped
+``moving`` scenario: the pad drives off at 0.5 m/s in a random direction
+while the vehicle hovers over it, and it lands on the moving pad) and
+``faulty`` (a camera dropout, a latency spike, an IMU bias step and a strong
+gust during the hover, each at a random time).
+
 Figures: RMS landing error (x, y, total, in the landmark's frame), success
 rate (landed upright within 0.1 m, touch-down ≤ 0.3 m/s), crashes
 (touch-down > 1 m/s or tipped over), the flight's RMS estimation error per
@@ -47,22 +53,27 @@ GOALS = {
     "flight.rms_z_m": 0.05,
     "realtime_factor": 3.0,
     "onboard_cpu_fraction": 0.15,
+    "moving.rms_landing_m": 0.10,
+    "faulty.success_rate": 0.99,
 }
-GOAL_KINDS = {"success_rate": "min", "realtime_factor": "min"}
+GOAL_KINDS = {"success_rate": "min", "realtime_factor": "min", "faulty.success_rate": "min"}
 
-DEFAULT_TRIALS = 6
-FULL_TRIALS = 200
+#: Trials per variant: (default run, --full).
+TRIALS = {"static": (6, 200), "moving": (2, 20), "faulty": (2, 20)}
+VARIANT_SEED_OFFSET = {"static": 0, "moving": 50021, "faulty": 70001}
 MISSION_DURATION_S = 16.0
 
 
-def trial_seed(seed: int, trial: int) -> int:
-    return seed * 100003 + trial
+def trial_seed(seed: int, trial: int, variant: str = "static") -> int:
+    return seed * 100003 + VARIANT_SEED_OFFSET[variant] + trial
 
 
-def trial_scenario(seed: int, trial: int) -> Scenario:
-    """The randomized scenario of one trial (deterministic in seed and trial)."""
+def trial_scenario(seed: int, trial: int, variant: str = "static") -> Scenario:
+    """The randomized scenario of one trial (deterministic in seed, trial and variant)."""
+    if variant == "moving":
+        return _moving_trial(seed, trial)
     demo, _ = load_scenario("demo")
-    rng = np.random.default_rng(trial_seed(seed, trial))
+    rng = np.random.default_rng(trial_seed(seed, trial, variant))
     data = demo.model_dump(mode="json")
     pad_xy = rng.uniform(-1.0, 1.0, 2)
     pad_yaw = float(rng.uniform(-math.pi, math.pi))
@@ -70,8 +81,8 @@ def trial_scenario(seed: int, trial: int) -> Scenario:
     start = pad_xy + start_radius * np.array([math.cos(start_angle), math.sin(start_angle)])
     wind_heading = rng.uniform(0, 2 * math.pi)
     wind_speed = rng.uniform(0.0, 0.5)
-    data["name"] = f"landing_trial_{trial}"
-    data["seed"] = trial_seed(seed, trial)
+    data["name"] = f"landing_{variant}_{trial}"
+    data["seed"] = trial_seed(seed, trial, variant)
     data["duration_s"] = MISSION_DURATION_S
     data["initial"] = {
         "position_m": [float(start[0]), float(start[1]), 0.0],
@@ -89,15 +100,51 @@ def trial_scenario(seed: int, trial: int) -> Scenario:
         {"t": 0.5, "command": "take_off"},
         {"t": 8.0, "command": "soft_land"},
     ]
-    return model_from_data(data, Scenario, f"landing trial {trial}")
+    if variant == "faulty":
+        data["faults"] = _random_faults(rng)
+    return model_from_data(data, Scenario, f"landing trial {variant} {trial}")
 
 
-def run_trial(seed: int, trial: int) -> dict[str, Any]:
+def _random_faults(rng: np.random.Generator) -> list[dict[str, Any]]:
+    """One of each fault the hover must survive, at random times between 3 and 7 s."""
+    def start() -> float:
+        return float(rng.uniform(3.0, 6.5))
+
+    heading = rng.uniform(0, 2 * math.pi)
+    dropout, spike, bias, gust = start(), start(), start(), start()
+    return [
+        {"kind": "camera_dropout", "start_s": dropout, "end_s": dropout + 0.2},
+        {"kind": "latency_spike", "start_s": spike, "end_s": spike + 0.5,
+         "extra_latency_s": 0.1},
+        {"kind": "imu_bias_step", "start_s": bias,
+         "accel_mps2": rng.uniform(-0.2, 0.2, 3).tolist()},
+        {"kind": "wind_gust", "start_s": gust, "end_s": gust + 1.0,
+         "velocity_mps": [2.0 * math.cos(heading), 2.0 * math.sin(heading), 0.0]},
+    ]  # fmt: skip
+
+
+def _moving_trial(seed: int, trial: int) -> Scenario:
+    moving, _ = load_scenario("moving")
+    rng = np.random.default_rng(trial_seed(seed, trial, "moving"))
+    data = moving.model_dump(mode="json")
+    heading = rng.uniform(0, 2 * math.pi)
+    data["name"] = f"landing_moving_{trial}"
+    data["seed"] = trial_seed(seed, trial, "moving")
+    data["world"]["ground"]["seed"] = int(rng.integers(2**31))
+    data["world"]["platform"]["motion"]["velocity_mps"] = [
+        0.5 * math.cos(heading), 0.5 * math.sin(heading)
+    ]
+    data["initial"]["yaw_rad"] = float(rng.uniform(-math.pi, math.pi))
+    return model_from_data(data, Scenario, f"landing trial moving {trial}")
+
+
+def run_trial(seed: int, trial: int, variant: str = "static") -> dict[str, Any]:
     """Fly one trial; a plain dict so it crosses process boundaries cheaply."""
     cv2.setNumThreads(1)  # one trial, one core
-    result = fly(trial_scenario(seed, trial))
+    result = fly(trial_scenario(seed, trial, variant))
     return {
         "trial": trial,
+        "variant": variant,
         "landed": result.landed,
         "success": result.success(),
         "crashed": result.crashed,
@@ -113,26 +160,37 @@ def run_trial(seed: int, trial: int) -> dict[str, Any]:
 
 def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
     """Fly the trials on every local core and summarize them."""
-    trials = FULL_TRIALS if full else DEFAULT_TRIALS
-    workers = min(os.cpu_count() or 1, trials)
+    jobs = [
+        (variant, trial)
+        for variant, counts in TRIALS.items()
+        for trial in range(counts[1] if full else counts[0])
+    ]
+    workers = min(os.cpu_count() or 1, len(jobs))
     outcomes: list[dict[str, Any]] = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_trial, seed, trial) for trial in range(trials)]
+        futures = [pool.submit(run_trial, seed, trial, variant) for variant, trial in jobs]
         for future in as_completed(futures):
             outcomes.append(future.result())
             if progress is not None:
-                progress(len(outcomes), trials)
-    outcomes.sort(key=lambda outcome: outcome["trial"])
+                progress(len(outcomes), len(jobs))
+    outcomes.sort(key=lambda outcome: (outcome["variant"], outcome["trial"]))
     return summarize(seed, outcomes)
 
 
-def summarize(seed: int, outcomes: list[dict[str, Any]]) -> BenchResult:
+def _landing_rms(outcomes: list[dict[str, Any]]) -> float:
+    offsets = np.array([o["offset"] for o in outcomes if o["landed"]])
+    return float(np.sqrt(np.mean(np.sum(offsets**2, axis=1)))) if offsets.size else math.nan
+
+
+def summarize(seed: int, everything: list[dict[str, Any]]) -> BenchResult:
+    """The figures of the default mission, then those of each variant."""
+    outcomes = [o for o in everything if o["variant"] == "static"]
     landed = [o for o in outcomes if o["landed"]]
     offsets = np.array([o["offset"] for o in landed]) if landed else np.full((1, 2), np.nan)
     estimation = np.array([o["estimation_rms"] for o in outcomes])
     # Per-axis flight RMS over all trials: the root of the mean of the squares.
     flight_rms = np.sqrt(np.nanmean(np.square(estimation), axis=0))
-    failures = [o["trial"] for o in outcomes if not o["success"]]
+    failures = [f"{o['variant']} {o['trial']}" for o in everything if not o["success"]]
     metrics = {
         "rms_landing_m": float(np.sqrt(np.mean(np.sum(offsets**2, axis=1)))),
         "rms_landing_x_m": float(np.sqrt(np.mean(offsets[:, 0] ** 2))),
@@ -147,17 +205,23 @@ def summarize(seed: int, outcomes: list[dict[str, Any]]) -> BenchResult:
         "realtime_factor": float(np.median([o["realtime_factor"] for o in outcomes])),
         "onboard_cpu_fraction": float(np.median([o["onboard_cpu_fraction"] for o in outcomes])),
     }
+    for variant in ("moving", "faulty"):
+        group = [o for o in everything if o["variant"] == variant]
+        if group:
+            metrics[f"{variant}.rms_landing_m"] = _landing_rms(group)
+            metrics[f"{variant}.success_rate"] = sum(o["success"] for o in group) / len(group)
+            metrics[f"{variant}.crashes"] = float(sum(o["crashed"] for o in group))
     notes = {
-        "trials": f"{len(outcomes)} trials, seeds {trial_seed(seed, 0)}…"
-        f"{trial_seed(seed, len(outcomes) - 1)}; replay one with "
-        "quadland.bench.landing.trial_scenario(seed, k)",
+        "trials": ", ".join(
+            f"{sum(o['variant'] == v for o in everything)} {v}" for v in TRIALS
+        ) + "; fly one alone with quadland.bench.landing.trial_scenario(seed, k, variant)",
         "timing": "medians over trials of CPU-time figures (one core per trial): "
         "realtime_factor = simulated s per CPU s of the whole loop, onboard_cpu_fraction = "
         "CPU s of perception + EKF + supervisor + control per simulated s",
         "thesis": "§6.3: five real flights, 0.15 m RMS landing error per axis",
     }
     if failures:
-        notes["failed_trials"] = ", ".join(str(k) for k in failures)
+        notes["failed_trials"] = ", ".join(failures)
     return BenchResult(
         suite="landing",
         seed=seed,

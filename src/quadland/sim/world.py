@@ -22,7 +22,7 @@ from typing import Annotated, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import Field, PositiveFloat, model_validator
+from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 
 from quadland.config import StrictModel
 from quadland.errors import ConfigError, QuadlandError
@@ -108,10 +108,25 @@ class StaticMotion(StrictModel):
 
 
 class LinearMotion(StrictModel):
-    """The platform moves at constant velocity (m/s, in {W}), keeping its yaw."""
+    """The platform moves at ``velocity_mps`` (m/s, in {W}) keeping its yaw; it waits at its
+    start pose until ``start_s``, then speeds up at ``acceleration_mps2`` (None: at once)."""
 
     kind: Literal["linear"]
     velocity_mps: Vector2
+    start_s: NonNegativeFloat = 0.0
+    acceleration_mps2: PositiveFloat | None = None
+
+    def displacement(self, t: float) -> FloatArray:
+        """How far it has moved by time t (s), m."""
+        velocity = np.array(self.velocity_mps, dtype=float)
+        elapsed = max(t - self.start_s, 0.0)
+        speed = float(np.linalg.norm(velocity))
+        if self.acceleration_mps2 is None or speed == 0.0:
+            return velocity * elapsed
+        ramp = speed / self.acceleration_mps2
+        if elapsed < ramp:
+            return velocity / speed * 0.5 * self.acceleration_mps2 * elapsed**2
+        return velocity * (elapsed - 0.5 * ramp)
 
 
 class CircleMotion(StrictModel):
@@ -125,6 +140,7 @@ class CircleMotion(StrictModel):
     kind: Literal["circle"]
     radius_m: PositiveFloat
     angular_rate_radps: float
+    start_s: NonNegativeFloat = Field(0.0, description="It waits at its start pose until then, s.")
 
 
 PlatformMotion = Annotated[StaticMotion | LinearMotion | CircleMotion, Field(discriminator="kind")]
@@ -133,6 +149,10 @@ PlatformMotion = Annotated[StaticMotion | LinearMotion | CircleMotion, Field(dis
 class PlatformConfig(StrictModel):
     """A flat rectangular landing platform whose top is ``height_m`` above the ground.
 
+    The vehicle touches down only on the ground z = 0 (the dynamics know no
+    raised surface), so a platform to land on moving has ``height_m: 0``: a
+    flat pad dragged over the floor.
+
     ``size_m``: [width along its x, depth along its y], m. ``texture``:
     ``"gray"`` (uniform, ``gray`` level 0–255), ``"procedural"`` (seeded) or an
     image file stretched over the top. ``position_m`` and ``yaw_rad``: its
@@ -140,7 +160,7 @@ class PlatformConfig(StrictModel):
     """
 
     size_m: tuple[PositiveFloat, PositiveFloat] = (0.6, 0.6)
-    height_m: PositiveFloat = 0.3
+    height_m: NonNegativeFloat = 0.3
     texture: str = "gray"
     gray: int = Field(default=128, ge=0, le=255)
     seed: int = 0
@@ -207,11 +227,11 @@ class World:
         motion = platform.motion
         yaw = platform.yaw_rad
         if isinstance(motion, LinearMotion):
-            xy = start + np.array(motion.velocity_mps) * t
+            xy = start + motion.displacement(t)
         elif isinstance(motion, CircleMotion):
             side = 1.0 if motion.angular_rate_radps >= 0 else -1.0
             to_center = side * motion.radius_m * np.array([-np.sin(yaw), np.cos(yaw)])
-            heading = yaw + motion.angular_rate_radps * t
+            heading = yaw + motion.angular_rate_radps * max(t - motion.start_s, 0.0)
             xy = (
                 start
                 + to_center
