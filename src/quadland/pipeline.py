@@ -80,7 +80,7 @@ class PipelineConfig(StrictModel):
     )
     flow_enabled: bool = True
     flow_rate_hz: float = Field(
-        15.0, gt=0, description="Run optical flow on frames at most this often, Hz."
+        10.0, gt=0, description="Run optical flow on frames at most this often, Hz."
     )
     flow: FlowConfig = Field(default_factory=FlowConfig)
     ekf: EkfConfig = Field(default_factory=lambda: EkfConfig(quality=_LATENCY_AWARE_QUALITY))
