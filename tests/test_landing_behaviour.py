@@ -14,9 +14,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 
 import quadland.flight
 from quadland.config import model_from_data
+from quadland.control.config import default_control_config
 from quadland.flight import FlightResult, fly
 from quadland.messages import LandmarkFix
 from quadland.pipeline import Pipeline
@@ -155,3 +157,27 @@ def test_pad_out_of_view_over_the_site_is_searched_for_then_landed_on(reporting)
     assert np.linalg.norm(spiral, axis=1).max() > 0.3
     assert result.success(), result
     assert result.landing_error_m < 0.1
+
+
+@pytest.mark.slow
+def test_hover_fallback_holds_over_the_pad_on_flow_for_the_operator(reporting, tmp_path) -> None:
+    vehicle = default_control_config().model_dump(mode="json")
+    vehicle["manoeuvres"]["landing"].update(fallback="hover", max_retries=1, retry_wait_s=1.0)
+    (tmp_path / "hovering.yaml").write_text(yaml.safe_dump(vehicle))
+    scenario = landing_flight(
+        14.0, TAKE_OFF_AND_LAND, [{"kind": "landmark_hidden", "marker": 0, "start_s": 6.5}]
+    )
+    data = scenario.model_dump(mode="json")
+    data["source"]["pipeline"]["vehicle"] = "hovering.yaml"
+    truth = TruthRecorder()
+    result = fly(model_from_data(data, Scenario, "hover fallback"), tmp_path, recorder=truth)
+    print("hover:", result.transitions[-2:])
+    assert phases(result) == ["retry 1/1"]
+    t, source, target, event, reason = result.transitions[-1]
+    assert (source, target, event) == ("soft_land", "hover", "F3")
+    assert reason.startswith("hover: landmark not seen for 1.0 s at the retry height")
+    assert result.final_state == "hover"
+    times = np.array(truth.times)
+    held = np.array(truth.positions)[times >= t + 1.0]
+    assert np.all(np.abs(held[:, 2] - 0.82) < 0.05)  # at the retry height above its rest
+    assert np.linalg.norm(held[:, :2], axis=1).max() < 0.1  # over the pad, on flow alone

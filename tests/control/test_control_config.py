@@ -21,6 +21,7 @@ def test_default_is_a_crazyflie():
     assert config.manoeuvres.take_off.timeout_s == 5.0
     assert config.manoeuvres.touchdown.accel_spike_mps2 == 12.75
     assert config.manoeuvres.hard_land_thrust_fraction == 0.85
+    assert config.manoeuvres.landing.fallback == "land_in_place"
 
 
 def test_a_copied_and_edited_file_is_read(tmp_path):
@@ -38,6 +39,14 @@ def test_a_copied_and_edited_file_is_read(tmp_path):
         (lambda d: d["vehicle"].update(max_thrust_n=0.2), "cannot lift"),
         (lambda d: d["manoeuvres"].pop("soft_land"), "missing required key 'manoeuvres.soft_land'"),
         (lambda d: d["position"]["z"].update(kp=-1), "'position.z.kp'"),
+        (
+            lambda d: d["manoeuvres"]["landing"].update(retry_height_m=0.1),
+            "retry_height_m 0.1 m must be above blind_below_m",
+        ),
+        (
+            lambda d: d["manoeuvres"]["landing"].update(fallback="pray"),
+            "'manoeuvres.landing.fallback'",
+        ),
     ],
 )
 def test_bad_files_give_one_line_errors(tmp_path, edit, message):
