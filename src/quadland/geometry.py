@@ -29,8 +29,22 @@ R_BC_DOWNWARD.setflags(write=False)
 
 
 def euler_to_matrix(roll: float, pitch: float, yaw: float) -> FloatArray:
-    """Rotation matrix R = Rz(yaw) Ry(pitch) Rx(roll) (body → world), eq. 6."""
-    return Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+    """Rotation matrix R = Rz(yaw) Ry(pitch) Rx(roll) (body → world), eq. 6.
+
+    Written out element by element (equal to scipy's ``Rotation.from_euler("ZYX",
+    [yaw, pitch, roll])``, tested): it runs in per-frame and per-step code, where
+    a scipy call costs ~60 µs.
+    """
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def matrix_to_euler(rotation: ArrayLike) -> tuple[float, float, float]:

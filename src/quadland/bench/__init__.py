@@ -27,6 +27,7 @@ SUITES: dict[str, str] = {
     "landing": "quadland.bench.landing",
     "flow": "quadland.bench.flow",
     "ekf": "quadland.bench.ekf",
+    "landmarks": "quadland.bench.landmarks",
 }
 
 

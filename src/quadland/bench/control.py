@@ -37,9 +37,10 @@ from quadland.bench import ProgressCallback
 from quadland.bench.result import BenchResult, GoalKind
 from quadland.control.config import ControlConfig, default_control_config
 from quadland.control.manoeuvres import GoTo, Hover, SoftLand, TargetState
-from quadland.geometry import FloatArray, matrix_to_euler
-from quadland.messages import Attitude, GroundTruth, ImuSample, StateEstimate
+from quadland.geometry import FloatArray
+from quadland.messages import ImuSample
 from quadland.sim.dynamics import Quadrotor, VehicleConfig
+from quadland.sim.pilots import estimate_from_truth
 from quadland.sim.wind import Wind, WindConfig
 from quadland.supervisor import Event, FlightState, OperatorCommand, Supervisor
 
@@ -86,19 +87,6 @@ GOALS = {
 GOAL_KINDS: dict[str, GoalKind] = dict.fromkeys(GOALS, "max")
 
 TargetFunction = Callable[[float], TargetState]
-
-
-def estimate_from_truth(truth: GroundTruth) -> StateEstimate:
-    """Ground truth as a (near-certain) state estimate: the §6.1 feedback."""
-    roll, pitch, yaw = matrix_to_euler(truth.rotation)
-    return StateEstimate(
-        t=truth.t,
-        position=truth.position,
-        velocity=truth.velocity,
-        attitude=Attitude(t=truth.t, roll=roll, pitch=pitch, yaw=yaw),
-        covariance=np.eye(6) * 1e-8,
-        valid=True,
-    )
 
 
 def circle_target(center: FloatArray, start_t: float) -> TargetFunction:

@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "quadland.cli.plot",
     "quadland.cli.flow",
     "quadland.cli.replay",
+    "quadland.cli.detect",
     "quadland.cli.marker",
     "quadland.cli.calibrate",
     "quadland.cli.companion",

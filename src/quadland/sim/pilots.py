@@ -17,14 +17,14 @@ from quadland.sim.scenarios import SetpointsSource
 
 
 def estimate_from_truth(truth: GroundTruth) -> StateEstimate:
-    """A perfect state estimate: the ground truth, zero covariance, valid."""
+    """Ground truth as a (near-certain) state estimate: the §6.1 motion-capture feedback."""
     roll, pitch, yaw = matrix_to_euler(truth.rotation)
     return StateEstimate(
         t=truth.t,
         position=truth.position,
         velocity=truth.velocity,
         attitude=Attitude(truth.t, roll, pitch, yaw),
-        covariance=np.zeros((6, 6)),
+        covariance=np.eye(6) * 1e-8,
         valid=True,
     )
 

@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from quadland.geometry import R_BC_DOWNWARD, FloatArray
+from quadland.geometry import R_BC_DOWNWARD, FloatArray, euler_to_matrix
 
 #: Half-length of the gray profile sampled across an edge, px.
 _PROFILE_HALF_PX = 2.0
@@ -95,32 +95,9 @@ def refine_along_normals(
     return refined, blur
 
 
-def rotation_zyx(roll: float, pitch: float, yaw: float) -> FloatArray:
-    """R = Rz(yaw)·Ry(pitch)·Rx(roll), the same as :func:`quadland.geometry.euler_to_matrix`.
-
-    Written out because it runs several times per frame and scipy's
-    ``Rotation`` costs ~60 µs per call.
-    """
-    cr, sr, cp, sp, cy, sy = (
-        np.cos(roll),
-        np.sin(roll),
-        np.cos(pitch),
-        np.sin(pitch),
-        np.cos(yaw),
-        np.sin(yaw),
-    )
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
 def tilt_rotation(roll: float, pitch: float) -> FloatArray:
     """R_B'B: the body's roll and pitch (yaw removed), R = Ry(pitch)·Rx(roll)."""
-    return rotation_zyx(roll, pitch, 0.0)
+    return euler_to_matrix(roll, pitch, 0.0)
 
 
 def level_rotation(rotation_body_camera: FloatArray, roll: float, pitch: float) -> FloatArray:

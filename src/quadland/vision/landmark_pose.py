@@ -14,8 +14,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from quadland.geometry import R_BC_DOWNWARD, FloatArray, wrap_angle
-from quadland.vision.contours import pad_view_to_level, rotation_zyx
+from quadland.geometry import R_BC_DOWNWARD, FloatArray, euler_to_matrix, wrap_angle
+from quadland.vision.contours import pad_view_to_level
 
 #: Coordinates are scaled by this before cv2's float32 fitting routines.
 _FIT_SCALE = 1000.0
@@ -31,7 +31,7 @@ def yaw_from_up_direction(angle_of_up: float) -> float:
 def camera_position(center_pad_view: FloatArray, height: float, yaw: float) -> FloatArray:
     """Camera optical center in {L}, m, from the marker center in pad view, height and yaw."""
     level = pad_view_to_level(np.asarray(center_pad_view, dtype=float).reshape(1, 2))[0]
-    rotation_lv = rotation_zyx(0.0, 0.0, yaw) @ R_BC_DOWNWARD
+    rotation_lv = euler_to_matrix(0.0, 0.0, yaw) @ R_BC_DOWNWARD
     return -rotation_lv @ (height * np.array([level[0], level[1], 1.0]))
 
 
@@ -43,7 +43,7 @@ def body_position(
     translation_body_camera: FloatArray,
 ) -> FloatArray:
     """Body origin in {L}, m: the camera's position minus its lever arm R_LB·t_BC."""
-    return camera_in_landmark - rotation_zyx(roll, pitch, yaw) @ translation_body_camera
+    return camera_in_landmark - euler_to_matrix(roll, pitch, yaw) @ translation_body_camera
 
 
 def fit_circle(points: FloatArray) -> tuple[FloatArray, float, float]:
