@@ -158,16 +158,19 @@ def run_pipeline(
     period: float,
     on_step: Callable[[float], None] | None = None,
     progress: ProgressCallback | None = None,
+    start_time: float = 0.0,
 ) -> int:
     """The control loop every vehicle shares: poll, feed, command; returns the steps run.
 
     Each control period: the backend's messages up to now go to the pipeline
     (received at the step's time), the script's due commands are submitted,
-    and the pipeline's command is sent.
+    and the pipeline's command is sent. Times are on the backend's clock from
+    ``start_time`` (s); a live backend's ``poll`` waits for that time to come,
+    the simulator steps to it, a replay reads up to it.
     """
     steps = math.floor(duration / period + 1e-9)
     for index in range(1, steps + 1):
-        t = index * period
+        t = start_time + index * period
         for message in backend.poll(t):
             pipeline.on_message(message, received_at=t)
         for command in script.poll(t):

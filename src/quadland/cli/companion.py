@@ -35,6 +35,7 @@ class CheckList:
     """Start-up checks: (name, passed, detail) in the order they ran."""
 
     rows: list[tuple[str, bool, str]] = field(default_factory=list)
+    title: str = "quadland companion: pre-flight checks"
 
     def add(self, name: str, passed: bool, detail: str) -> bool:
         self.rows.append((name, passed, detail))
@@ -45,7 +46,7 @@ class CheckList:
         return all(ok for _, ok, _ in self.rows)
 
     def table(self) -> Table:
-        table = Table(title="quadland companion: pre-flight checks")
+        table = Table(title=self.title)
         table.add_column("check")
         table.add_column("", justify="center")
         table.add_column("detail")

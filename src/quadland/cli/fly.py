@@ -27,9 +27,32 @@ def register(app: typer.Typer) -> None:
         record: Path | None = typer.Option(
             None, "--record", help="Also write a recording folder (for `quadland replay`)."
         ),
+        vehicle: str = typer.Option(
+            "sim", help="sim (the scenario), or a real vehicle: crazyflie, mavlink."
+        ),
+        uri: str | None = typer.Option(
+            None, help="Real vehicle: its link (radio://0/80/2M, udpin:0.0.0.0:14550 …)."
+        ),
+        camera: str = typer.Option("0", help="Real vehicle: camera device, file or pipeline."),
+        calibration: Path | None = typer.Option(
+            None, help="Real vehicle: the camera's calibration file (required)."
+        ),
+        mission: Path | None = typer.Option(
+            None, help="Real vehicle: the mission script (YAML list of {t, command})."
+        ),
+        pipeline: Path | None = typer.Option(
+            None, help="Real vehicle: pipeline settings YAML (landmark, rates, EKF)."
+        ),
+        duration: float | None = typer.Option(None, help="Real vehicle: stop after this, s."),
     ) -> None:
         """Take off, fly the mission and land, using only the camera and the IMU."""
         from quadland.cli import console
+
+        if vehicle != "sim":
+            from quadland.cli.hardware import fly_vehicle
+
+            fly_vehicle(vehicle, uri, camera, calibration, mission, pipeline, duration, console)
+            return
         from quadland.flight import fly as fly_scenario
         from quadland.sim.recording import RecordingWriter
         from quadland.sim.scenarios import load_scenario, scenario_camera

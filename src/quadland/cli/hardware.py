@@ -1,0 +1,115 @@
+"""Flying a real vehicle with ``quadland fly --vehicle NAME``: checks, then the shared loop.
+
+Nothing is armed until every pre-flight check has passed: a valid camera
+calibration, a camera delivering frames of its size, a mission script, and a
+vehicle that answers and streams its attitude and IMU. The check list is
+printed either way; a failed check stops with one line and no motor command.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from rich.console import Console
+
+from quadland.cli.companion import CHECK_TIMEOUT_S, CheckList
+from quadland.errors import QuadlandError
+
+#: How long a real flight runs at most, s, when the mission does not end it sooner.
+DEFAULT_FLIGHT_LIMIT_S = 120.0
+
+
+def fly_vehicle(
+    vehicle: str,
+    uri: str | None,
+    camera_spec: str,
+    calibration: Path | None,
+    mission: Path | None,
+    pipeline_file: Path | None,
+    duration: float | None,
+    console: Console,
+) -> None:
+    """Run the pre-flight checks, then fly the mission on the vehicle; Ctrl-C stops the motors."""
+    from quadland.camera import load_camera
+    from quadland.config import load_yaml_model
+    from quadland.flight import run_pipeline
+    from quadland.messages import Attitude, ImuSample
+    from quadland.operator.script import load_script
+    from quadland.pipeline import Pipeline, PipelineConfig
+    from quadland.vehicles.base import backend_class
+    from quadland.vehicles.cameras import ThreadedCamera, VideoCaptureSource
+
+    checks = CheckList(title=f"quadland fly --vehicle {vehicle}: pre-flight checks")
+    resources: list = []
+    backend = None
+    try:
+        if calibration is None:
+            checks.add("camera calibration", False, "none given; pass --calibration FILE")
+            raise _ChecksFailed
+        model = load_camera(calibration)
+        checks.add("camera calibration", True, f"{calibration} ({model.width}×{model.height})")
+        if mission is None:
+            checks.add("mission", False, "none given; pass --mission FILE (a timed script)")
+            raise _ChecksFailed
+        script = load_script(mission)
+        checks.add("mission", True, str(mission))
+        config = (
+            load_yaml_model(pipeline_file, PipelineConfig)
+            if pipeline_file is not None else PipelineConfig()
+        )  # fmt: skip
+        try:
+            source = VideoCaptureSource(camera_spec, model, use_file_time=False)
+        except QuadlandError as error:
+            checks.add("camera", False, str(error))
+            raise _ChecksFailed from None
+        camera = ThreadedCamera(source)
+        resources.append(camera)
+        deadline = time.monotonic() + CHECK_TIMEOUT_S
+        while camera.alive and not camera.has_frames and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if not camera.has_frames:
+            detail = camera.error or f"no frame within {CHECK_TIMEOUT_S:g} s"
+            checks.add("camera", False, f"camera {camera_spec}: {detail}")
+            raise _ChecksFailed
+        checks.add("camera", True, f"{camera_spec} delivers {model.width}×{model.height} frames")
+        backend_type = backend_class(vehicle)
+        options = {"camera": camera, **({"uri": uri} if uri else {})}
+        backend = backend_type(**options)  # type: ignore[arg-type]
+        resources.append(backend)
+        checks.add("vehicle link", True, f"{vehicle} {uri or ''}".strip())
+        seen: set[type] = set()
+        deadline = time.monotonic() + CHECK_TIMEOUT_S
+        while seen != {Attitude, ImuSample} and time.monotonic() < deadline:
+            seen |= {type(m) for m in backend.poll(backend.now() + 0.05)} & {Attitude, ImuSample}
+        if seen != {Attitude, ImuSample}:
+            checks.add("attitude and IMU streams", False,
+                       f"received only {sorted(t.__name__ for t in seen) or 'nothing'} "
+                       f"within {CHECK_TIMEOUT_S:g} s")  # fmt: skip
+            raise _ChecksFailed
+        checks.add("attitude and IMU streams", True, "received")
+        pipeline = Pipeline(model, config)
+        console.print(checks.table())
+        start = backend.now()
+        script.start_t = start  # mission times count from now
+        run_pipeline(
+            backend, pipeline, script,
+            duration if duration is not None else DEFAULT_FLIGHT_LIMIT_S,
+            1.0 / config.control_rate_hz, start_time=start,
+        )  # fmt: skip
+        console.print(f"flight ended in state {pipeline.supervisor.state.value}")
+    except _ChecksFailed:
+        console.print(checks.table())
+        failed = next(detail for name, ok, detail in checks.rows if not ok)
+        raise QuadlandError(f"pre-flight check failed, nothing armed: {failed}") from None
+    except KeyboardInterrupt:
+        if backend is not None:
+            backend.emergency_stop()
+        console.print("[yellow]interrupted: motors stopped[/]")
+    finally:
+        for resource in reversed(resources):
+            resource.close()
+
+
+class _ChecksFailed(Exception):
+    """A pre-flight check failed (already recorded in the check list)."""
