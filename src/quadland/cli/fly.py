@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import typer
+from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+
+if TYPE_CHECKING:
+    from quadland.flight import FlightResult
+    from quadland.flightlog import FlightLogWriter
+    from quadland.sim.scenarios import Scenario
 
 DEFAULT_SCENARIO = "demo"
 
@@ -81,7 +88,7 @@ def register(app: typer.Typer) -> None:
         finally:
             for sink in (recorder, recording):
                 if sink is not None:
-                    sink.close()  # type: ignore[attr-defined]
+                    sink.close()
         console.print(summary_table(loaded.name, loaded.seed, result))
         if record is not None:
             console.print(f"recording: {record} (replay it with `quadland replay {record}`)")
@@ -90,36 +97,29 @@ def register(app: typer.Typer) -> None:
             _plot(log_path, out / loaded.name, console)
 
 
-def _open_log(path: Path, scenario: object) -> object | None:
-    try:
-        from quadland.flightlog import FlightLogWriter
-    except ImportError:
-        return None
+def _open_log(path: Path, scenario: Scenario) -> FlightLogWriter:
+    """The MCAP flight log of a simulated flight, with the pad's pose for the report."""
+    from quadland.flightlog import FlightLogWriter
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    config = scenario.model_dump(mode="json")  # type: ignore[attr-defined]
-    pad = config["world"]["markers"][0] if config["world"]["markers"] else None
-    meta = {"scenario": config}
-    if pad is not None:
-        meta["landmark_position"] = [*pad["position_m"], 0.0]
-        meta["landmark_yaw"] = pad["yaw_rad"]
+    config = scenario.model_dump(mode="json")
+    meta: dict[str, object] = {"scenario": config}
+    if scenario.world.markers:
+        pad = scenario.world.markers[0]
+        meta["landmark_position"] = [*pad.position_m, 0.0]
+        meta["landmark_yaw"] = pad.yaw_rad
     return FlightLogWriter(path, meta)
 
 
-def _plot(log_path: Path, folder: Path, console: object) -> None:
-    try:
-        from quadland.plots import plot_flight_log
-    except ImportError:
-        return
-    written = plot_flight_log(log_path, folder)
-    console.print(f"plots and report: {folder}")  # type: ignore[attr-defined]
-    del written
+def _plot(log_path: Path, folder: Path, console: Console) -> None:
+    from quadland.plots import plot_flight_log
+
+    plot_flight_log(log_path, folder)
+    console.print(f"plots and report: {folder}")
 
 
-def summary_table(name: str, seed: int, result: object) -> Table:
+def summary_table(name: str, seed: int, result: FlightResult) -> Table:
     """The end-of-flight summary: landing, estimation, time per state, fixes."""
-    from quadland.flight import FlightResult
-
-    assert isinstance(result, FlightResult)
     table = Table(title=f"quadland fly {name} (seed {seed})")
     table.add_column("")
     table.add_column("", justify="right")
