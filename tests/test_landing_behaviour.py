@@ -181,3 +181,30 @@ def test_hover_fallback_holds_over_the_pad_on_flow_for_the_operator(reporting, t
     held = np.array(truth.positions)[times >= t + 1.0]
     assert np.all(np.abs(held[:, 2] - 0.82) < 0.05)  # at the retry height above its rest
     assert np.linalg.norm(held[:, :2], axis=1).max() < 0.1  # over the pad, on flow alone
+
+
+@pytest.mark.slow
+def test_soft_land_from_a_metre_away_with_the_pad_out_of_view_flies_back_slowly_and_searches(
+    reporting,
+) -> None:
+    mission = [
+        {"t": 0.5, "command": "take_off"},
+        {"t": 4.0, "command": "go_to_point", "points": [[1.0, 0.0, 0.8]]},
+        {"t": 6.5, "command": "soft_land"},
+    ]
+    # hidden once there (the go-to's 1.25 m/s cruise on flow alone loses the flow)
+    hidden = {"kind": "landmark_hidden", "marker": 0, "start_s": 5.5, "end_s": 12.0}
+    truth = TruthRecorder()
+    result = fly(landing_flight(23.0, mission, [hidden]), recorder=truth)
+    print("away:", result.landing_error_m, result.touchdown_speed_mps, notices(result))
+    assert phases(result) == ["search", "descend"]
+    (search_t, _), (found_t, _) = notices(result)
+    assert 12.0 < found_t < 12.5
+    times = np.array(truth.times)
+    back = np.array(truth.positions)[(times >= 6.5) & (times <= search_t)]
+    assert back[0, 0] > 0.9 and np.hypot(*back[-1, :2]) < 0.15  # flew back over the pad
+    speeds = np.linalg.norm(np.diff(back[:, :2], axis=0), axis=1) / np.diff(times[:2])[0]
+    unseen_speed = default_control_config().manoeuvres.landing.unseen_speed_mps
+    assert np.median(speeds) < unseen_speed + 0.05
+    assert result.success(), result
+    assert result.landing_error_m < 0.1

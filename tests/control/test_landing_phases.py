@@ -251,3 +251,22 @@ def test_estimate_lost_higher_up_is_still_a_hard_landing():
     descend_until(flight, LANDING.blind_below_m + 0.2)
     flight.fly(5.0, estimate_ok=False, until=FlightState.REST)
     assert flight.events()[-3:] == [Event.SOFT_LAND, Event.POOR_ESTIMATE, Event.LAND_DETECTED]
+
+
+def test_out_of_view_it_flies_to_the_site_at_the_bounded_speed_then_searches():
+    flight = Harness(sighting=Camera(visible=lambda t: False))
+    flight.take_off_and_hover()
+    flight.submit(Event.GO_TO_POINT, points=((1.5, 0.0, 0.82),))
+    flight.fly(8.0, until=FlightState.HOVER)
+    flight.fly(1.0)
+    land_t = flight.t
+    flight.submit(Event.SOFT_LAND)
+    flight.fly(15.0)
+    assert phases(flight)[0] == "search"
+    search_t = notices(flight)[0][0]
+    back = track(flight, land_t, search_t)
+    speeds = np.linalg.norm(np.diff(back[:, :2], axis=0), axis=1) / DT
+    assert speeds.max() < LANDING.unseen_speed_mps + 0.1  # the controller's catch-up
+    assert math.isclose(np.median(speeds), LANDING.unseen_speed_mps, abs_tol=0.01)
+    assert math.isclose(search_t - land_t, 1.5 / LANDING.unseen_speed_mps, abs_tol=0.5)
+    assert np.hypot(*back[-1, :2]) <= CONFIG.manoeuvres.soft_land.r_max_m

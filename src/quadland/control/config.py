@@ -130,7 +130,9 @@ class LandingBehaviourConfig(StrictModel):
       flow and IMU, thrust cut and touchdown as usual) or ``hover`` (hold and
       wait for the operator).
 
-    Below blind_below_m the descent is committed: if the state estimate is lost
+    Out of view, the vehicle flies toward the site (descending or retrying) at
+    no more than unseen_speed_mps: the optical flow alone loses its features
+    at cruise speed. Below blind_below_m the descent is committed: if the state estimate is lost
     there, the soft land finishes open loop at blind_thrust_fraction of the last
     closed-loop thrust (level) until touchdown, instead of a hard land.
     """
@@ -149,6 +151,7 @@ class LandingBehaviourConfig(StrictModel):
     max_retries: int = Field(2, ge=0)
     fallback: Literal["land_in_place", "hover"] = "land_in_place"
     blind_thrust_fraction: float = Field(0.99, gt=0, le=1.0)
+    unseen_speed_mps: float = Field(0.3, gt=0)
 
     @model_validator(mode="after")
     def _heights_are_ordered(self) -> LandingBehaviourConfig:

@@ -408,6 +408,7 @@ class SoftLand(_ClosedLoop):
         self.seen_in_attempt = False
         self.wait_start: float | None = None
         self.place = self.site[:2].copy()
+        self.approach: FloatArray | None = None
         self.search_path = self.site[:2] + square_spiral(
             self.landing.search_spacing_m, self.landing.search_radius_m
         )
@@ -510,10 +511,11 @@ class SoftLand(_ClosedLoop):
         if self.phase is LandingPhase.RETRY:
             climb = self._climb_toward(landing.retry_height_m, inputs.dt)
             velocity = np.array([0.0, 0.0, climb])
-            return Setpoint(position=self._goal(self.site[:2]), yaw=self.yaw, velocity=velocity)
+            point = self._toward(self.site[:2], inputs, estimate, in_view)
+            return Setpoint(position=self._goal(point), yaw=self.yaw, velocity=velocity)
         soft_land = self.config.manoeuvres.soft_land
-        point = self._landing_point()
-        horizontal_error = float(np.hypot(*(point - estimate.position[:2])))
+        point = self._toward(self._landing_point(), inputs, estimate, in_view)
+        horizontal_error = float(np.hypot(*(self._landing_point() - estimate.position[:2])))
         inside = horizontal_error <= cone_radius(height, soft_land)
         may_descend = (
             not inputs.landmark_reported
@@ -527,6 +529,27 @@ class SoftLand(_ClosedLoop):
             self.pauses += 1
         self.descending = inside
         return Setpoint(position=self._goal(point), yaw=self.yaw)
+
+    def _toward(
+        self, point: FloatArray, inputs: ControlInputs, estimate: StateEstimate, in_view: bool
+    ) -> FloatArray:
+        """The horizontal set-point (m) on the way to ``point``: the point itself while
+        the landmark is in view (or not reported); without it, a point moving there
+        from where the vehicle was at ``unseen_speed_mps``, since the optical flow
+        alone loses its features at cruise speed."""
+        if in_view or not inputs.landmark_reported:
+            self.approach = None
+            return point
+        if self.approach is None:
+            self.approach = np.asarray(estimate.position[:2], dtype=float).copy()
+        offset = point - self.approach
+        distance = float(np.linalg.norm(offset))
+        step = self.landing.unseen_speed_mps * inputs.dt
+        if distance <= step:
+            self.approach = point.copy()
+        else:
+            self.approach = self.approach + offset * (step / distance)
+        return self.approach
 
     def _climb_toward(self, height: float, dt: float) -> float:
         """Raise the height set-point toward ``height`` (m), never lowering it, at the
@@ -584,7 +607,7 @@ class SoftLand(_ClosedLoop):
             ):
                 self._enter(LandingPhase.SEARCH, t)
                 return (
-                    f"search: landmark not seen for {unseen_for:.2f} s over the site; climbing "
+                    f"search: over the site, landmark not seen for {unseen_for:.2f} s; climbing "
                     f"to {landing.search_height_m:.2f} m, spiral within "
                     f"{landing.search_radius_m:.2f} m at {landing.search_speed_mps:.2f} m/s"
                 ), ""

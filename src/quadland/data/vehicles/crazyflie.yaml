@@ -59,6 +59,8 @@ manoeuvres:
     fallback: land_in_place       # or hover: hold and wait for the operator
     blind_thrust_fraction: 0.99   # estimate lost below blind_below_m: finish open loop at this
                                   # fraction of the last thrust (≈ the descent speed at contact)
+    unseen_speed_mps: 0.3         # toward the site with the landmark out of view (flow alone
+                                  # loses its features at the 1.25 m/s cruise speed)
 
 estimate:
   max_position_variance_m2: 1.0
