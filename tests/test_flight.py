@@ -24,10 +24,28 @@ def short_flight(seed: int) -> Scenario:
     return model_from_data(data, Scenario, "short flight")
 
 
+class EstimatesAndTruth:
+    """A flight recorder keeping the estimates and the ground truth."""
+
+    def __init__(self) -> None:
+        self.estimates: list = []
+        self.truths: list = []
+
+    def on_estimate(self, estimate) -> None:
+        self.estimates.append(estimate)
+
+    def on_truth(self, truth) -> None:
+        self.truths.append(truth)
+
+    def __getattr__(self, name: str):
+        return lambda *args: None
+
+
 @pytest.mark.slow
 def test_default_demo_lands_on_the_pad() -> None:
     scenario, base_dir = load_scenario("demo")
-    result = fly(scenario, base_dir)
+    log = EstimatesAndTruth()
+    result = fly(scenario, base_dir, recorder=log)
     assert result.success(), result
     assert result.landing_error_m < 0.05
     assert result.touchdown_speed_mps < 0.3
@@ -35,6 +53,10 @@ def test_default_demo_lands_on_the_pad() -> None:
     visited = [target for _, _, target, _, _ in result.transitions]
     assert visited == ["take_off", "hover", "go_to_point", "hover", "soft_land", "rest"]
     assert result.stats.fixes_accepted > 100
+    # Resting on the pad after touchdown (the last 4 s), the estimate stays put.
+    final = log.estimates[-1]
+    assert np.linalg.norm(final.position - log.truths[-1].position) < 0.02
+    assert np.sqrt(np.max(np.diag(final.covariance)[:3])) < 0.05
 
 
 @pytest.mark.slow

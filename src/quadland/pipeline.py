@@ -49,7 +49,7 @@ from quadland.messages import (
     RangeSample,
     StateEstimate,
 )
-from quadland.supervisor import OperatorCommand, Supervisor
+from quadland.supervisor import FlightState, OperatorCommand, Supervisor
 from quadland.vision.flow import FlowConfig, FlowEstimator
 from quadland.vision.landmark import LandmarkConfig
 from quadland.vision.strategies import make_detector
@@ -63,6 +63,10 @@ Vector3 = tuple[float, float, float]
 #: would call the estimate stale after a single missed frame; half a second of
 #: IMU dead reckoning from a fresh fix drifts by millimetres.
 _LATENCY_AWARE_QUALITY = QualityConfig(max_measurement_age=0.5)
+
+#: Zero-velocity updates while resting on the ground: how often, how sure (m/s).
+_REST_UPDATE_PERIOD_S = 0.1
+_REST_VELOCITY_STD_MPS = 0.01
 
 #: How long IMU samples are kept for averaging the gyro over a frame interval, s.
 _IMU_HISTORY_S = 0.5
@@ -201,6 +205,7 @@ class Pipeline:
         self._attitude_history: deque[Attitude] = deque()
         self._previous_frame_t: float | None = None
         self._last_landmark_t = -np.inf
+        self._last_rest_update = -np.inf
         self._pending: list[tuple[float, int, Measurement, float]] = []
         self._sequence = itertools.count()
         self._logged_transitions = 0
@@ -299,6 +304,32 @@ class Pipeline:
             self._pending, (received_at + delay, next(self._sequence), measurement, processing_ms)
         )
 
+    def _hold_still_at_rest(self, t: float) -> None:
+        """At rest on the ground, tell the filter the vehicle is not moving.
+
+        Resting on the pad the camera sees nothing usable, so without this
+        the estimate would drift on the IMU alone after touchdown (a
+        zero-velocity update, as inertial navigation does at stops).
+        """
+        if (
+            self.supervisor.state is not FlightState.REST
+            or self._imu is None
+            or not self.ekf.initialised
+            or t - self._last_rest_update < _REST_UPDATE_PERIOD_S
+        ):
+            return
+        self._last_rest_update = t
+        still = FlowVelocity(
+            t=self._imu.t,
+            velocity=np.zeros(3),
+            velocity_over_height=np.zeros(3),
+            covariance=np.eye(3) * _REST_VELOCITY_STD_MPS**2,
+            n_features=0,
+            n_inliers=0,
+        )
+        if self.ekf.try_update(still) is None:
+            self.stats.refused_inputs += 1
+
     # -------------------------------------------------------------- control
     def control(self, t: float) -> AttitudeThrustCommand:
         """The command for time t (s): apply measurements that are ready, then step control."""
@@ -315,6 +346,7 @@ class Pipeline:
                 self.stats.fixes_rejected += not accepted
                 if self.recorder is not None:
                     self.recorder.on_fix(measurement, accepted, processing_ms)
+        self._hold_still_at_rest(t)
         estimate = self.ekf.estimate() if self.ekf.initialised else None
         command = self.supervisor.step(t, estimate, self._imu)
         if self.recorder is not None:
