@@ -2,51 +2,22 @@
 
 Each flight is the demo's world and vehicle with a short mission and a
 scripted fault; it is scored against ground truth by :func:`fly`. The
-pipeline is told when the landmark was last seen (the sensed time of the
-newest fix the EKF accepted) by :class:`ReportingPipeline` below, until the
-pipeline passes it to the supervisor itself.
+pipeline tells the supervisor when the landmark was last seen (the sensed
+time of the newest fix the EKF accepted).
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
 
-import quadland.flight
 from quadland.config import model_from_data
 from quadland.control.config import default_control_config
 from quadland.flight import FlightResult, fly
-from quadland.messages import LandmarkFix
-from quadland.pipeline import Pipeline
 from quadland.sim.scenarios import Scenario, load_scenario
-
-
-class ReportingPipeline(Pipeline):
-    """The pipeline, reporting to the supervisor when the EKF last accepted a landmark fix."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.landmark_seen_at: float | None = None
-        self.fix_times: list[float] = []
-        update, step = self.ekf.try_update, self.supervisor.step
-
-        def tracked_update(measurement):
-            record = update(measurement)
-            accepted = record is not None and record.status not in ("rejected", "stale")
-            if isinstance(measurement, LandmarkFix) and accepted:
-                self.fix_times.append(measurement.t)
-                self.landmark_seen_at = max(measurement.t, self.landmark_seen_at or -math.inf)
-            return record
-
-        def reporting_step(t, estimate, imu=None, target=None):
-            return step(t, estimate, imu, target, landmark_seen_at=self.landmark_seen_at)
-
-        self.ekf.try_update = tracked_update  # type: ignore[method-assign]
-        self.supervisor.step = reporting_step  # type: ignore[method-assign]
 
 
 class TruthRecorder:
@@ -67,11 +38,6 @@ class TruthRecorder:
         """True heights (m) sampled in [start, end] (s)."""
         times = np.array(self.times)
         return np.array(self.positions)[(times >= start) & (times <= end), 2]
-
-
-@pytest.fixture
-def reporting(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(quadland.flight, "Pipeline", ReportingPipeline)
 
 
 def landing_flight(
@@ -99,7 +65,7 @@ TAKE_OFF_AND_LAND = [{"t": 0.5, "command": "take_off"}, {"t": 6.0, "command": "s
 
 
 @pytest.mark.slow
-def test_landmark_hidden_during_the_descent_retries_then_lands_on_the_pad(reporting) -> None:
+def test_landmark_hidden_during_the_descent_retries_then_lands_on_the_pad() -> None:
     hidden = {"kind": "landmark_hidden", "marker": 0, "start_s": 6.8, "end_s": 8.5}
     truth = TruthRecorder()
     result = fly(landing_flight(16.0, TAKE_OFF_AND_LAND, [hidden]), recorder=truth)
@@ -117,7 +83,7 @@ def test_landmark_hidden_during_the_descent_retries_then_lands_on_the_pad(report
 
 
 @pytest.mark.slow
-def test_landmark_gone_for_good_spends_the_retries_then_lands_in_place(reporting) -> None:
+def test_landmark_gone_for_good_spends_the_retries_then_lands_in_place() -> None:
     hidden = {"kind": "landmark_hidden", "marker": 0, "start_s": 6.5}
     truth = TruthRecorder()
     result = fly(landing_flight(20.0, TAKE_OFF_AND_LAND, [hidden]), recorder=truth)
@@ -135,7 +101,7 @@ def test_landmark_gone_for_good_spends_the_retries_then_lands_in_place(reporting
 
 
 @pytest.mark.slow
-def test_pad_out_of_view_over_the_site_is_searched_for_then_landed_on(reporting) -> None:
+def test_pad_out_of_view_over_the_site_is_searched_for_then_landed_on() -> None:
     # The pad is out of view when the soft land begins and for 4 s after. (A
     # camera dropout instead would also starve the optical flow, and the EKF's
     # freshness rule would call for a hard land; flying back to the pad from
@@ -160,7 +126,7 @@ def test_pad_out_of_view_over_the_site_is_searched_for_then_landed_on(reporting)
 
 
 @pytest.mark.slow
-def test_hover_fallback_holds_over_the_pad_on_flow_for_the_operator(reporting, tmp_path) -> None:
+def test_hover_fallback_holds_over_the_pad_on_flow_for_the_operator(tmp_path) -> None:
     vehicle = default_control_config().model_dump(mode="json")
     vehicle["manoeuvres"]["landing"].update(fallback="hover", max_retries=1, retry_wait_s=1.0)
     (tmp_path / "hovering.yaml").write_text(yaml.safe_dump(vehicle))
@@ -185,7 +151,6 @@ def test_hover_fallback_holds_over_the_pad_on_flow_for_the_operator(reporting, t
 
 @pytest.mark.slow
 def test_soft_land_from_a_metre_away_with_the_pad_out_of_view_flies_back_slowly_and_searches(
-    reporting,
 ) -> None:
     mission = [
         {"t": 0.5, "command": "take_off"},

@@ -206,6 +206,8 @@ class Pipeline:
         self._previous_frame_t: float | None = None
         self._last_landmark_t = -np.inf
         self._last_rest_update = -np.inf
+        #: Sensing time of the newest accepted landmark fix, s (None: never seen).
+        self.landmark_seen_at: float | None = None
         self._pending: list[tuple[float, int, Measurement, float]] = []
         self._sequence = itertools.count()
         self._logged_transitions = 0
@@ -342,13 +344,17 @@ class Pipeline:
                 continue
             if isinstance(measurement, LandmarkFix):
                 accepted = record.status not in ("rejected", "stale")
+                if accepted:
+                    self.landmark_seen_at = max(self.landmark_seen_at or -np.inf, measurement.t)
                 self.stats.fixes_accepted += accepted
                 self.stats.fixes_rejected += not accepted
                 if self.recorder is not None:
                     self.recorder.on_fix(measurement, accepted, processing_ms)
         self._hold_still_at_rest(t)
         estimate = self.ekf.estimate() if self.ekf.initialised else None
-        command = self.supervisor.step(t, estimate, self._imu)
+        command = self.supervisor.step(
+            t, estimate, self._imu, landmark_seen_at=self.landmark_seen_at
+        )
         if self.recorder is not None:
             if estimate is not None:
                 self.recorder.on_estimate(estimate)
