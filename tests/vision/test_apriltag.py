@@ -8,7 +8,14 @@ from landmark_scene import render_view
 
 from quadland.camera import crazyflie_fx798t, vrep_512
 from quadland.geometry import camera_pose_in_world, euler_to_matrix, wrap_angle
-from quadland.vision.apriltag import CORNER_OFFSET_PX, AprilTagDetector, shared_detector
+from quadland.markers import APRILTAG_BLACK_CELLS, marker_image
+from quadland.vision import apriltag
+from quadland.vision.apriltag import (
+    CORNER_OFFSET_PX,
+    AprilTagDetector,
+    cell_edge_model,
+    shared_detector,
+)
 
 SIZE = 0.2
 BLACK_HALF = 0.4 * SIZE
@@ -64,3 +71,51 @@ def test_no_tag_gives_a_reason() -> None:
     image = np.full((camera.height, camera.width), 128, dtype=np.uint8)
     detection = AprilTagDetector(camera, SIZE).process(image, 0.0)
     assert detection.fix is None and detection.reason == "no tag"
+
+
+def test_cell_edge_model_lies_on_black_white_boundaries() -> None:
+    tag_id = 7
+    points, normals = cell_edge_model(tag_id, SIZE)
+    assert np.allclose(points[:, 2], 0.0) and np.allclose(np.linalg.norm(normals, axis=1), 1.0)
+    image = marker_image(f"apriltag:{tag_id}", 200)  # 1 px = 1 mm, row 0 at +y
+
+    def value(xy: np.ndarray) -> np.ndarray:
+        col = np.floor((xy[:, 0] / SIZE + 0.5) * 200).astype(int)
+        row = np.floor((0.5 - xy[:, 1] / SIZE) * 200).astype(int)
+        return image[row, col].astype(int)
+
+    step = 0.25 * SIZE / 10
+    ahead = value(points[:, :2] + step * normals[:, :2])
+    behind = value(points[:, :2] - step * normals[:, :2])
+    assert np.all(np.abs(ahead - behind) == 255)  # black on one side, white on the other
+    # The outer square's 4 sides (8 cells each) plus the code's interior boundaries.
+    assert len(points) > 3 * 4 * APRILTAG_BLACK_CELLS
+
+
+def test_cell_edges_halve_the_position_error_of_corners_alone(monkeypatch) -> None:
+    """Far away (1.2–2.2 m, the tag ≈ 30–50 px) four corners fix the tilt poorly."""
+    camera = crazyflie_fx798t()
+    rng = np.random.default_rng(5)
+    cases = []
+    for k in range(24):
+        height = rng.uniform(1.2, 2.2)
+        position = np.array([*rng.uniform(-0.15, 0.15, 2) * height, height])
+        attitude = (*np.deg2rad(rng.uniform(-15, 15, 2)), rng.uniform(-np.pi, np.pi))
+        image = render_view(
+            camera, "apriltag", SIZE, position, attitude, np.random.default_rng(k), 2.0
+        )
+        cases.append((image, position))
+
+    def horizontal_rms(rounds: int) -> float:
+        monkeypatch.setattr(apriltag, "_REFINE_ROUNDS", rounds)
+        detector = AprilTagDetector(camera, SIZE)
+        errors = []
+        for image, position in cases:
+            fix = detector.process(image, 0.0).fix
+            assert fix is not None
+            errors.append(fix.position[:2] - position[:2])
+        return float(np.sqrt(np.mean(np.sum(np.square(errors), axis=1))))
+
+    corners_only, refined = horizontal_rms(0), horizontal_rms(2)
+    assert refined < 0.65 * corners_only
+    assert refined < 0.02

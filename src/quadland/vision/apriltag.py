@@ -7,8 +7,19 @@ the decoded code: seen as printed (image top up), corner 0 is the black
 square's top-right, then top-left, bottom-left, bottom-right, i.e. in {L}
 (x right, y up) (+s/2, +s/2), (−s/2, +s/2), (−s/2, −s/2), (+s/2, −s/2) with s
 the black square's side (8/10 of the marker's outer size, see
-:mod:`quadland.markers`). The pose comes from ``cv2.solvePnP`` with
-``SOLVEPNP_IPPE_SQUARE`` on the undistorted, normalised corners; no IMU.
+:mod:`quadland.markers`). A first pose comes from ``cv2.solvePnP`` with
+``SOLVEPNP_IPPE_SQUARE`` on the undistorted, normalised corners (each the
+meeting of two lines fitted to a side's sub-pixel edge); no IMU.
+
+Four corners of a tag some 40 px across fix its tilt poorly, and a tilt
+error δ moves the position by about h·δ. Since the id gives the tag's code,
+every boundary between a black and a white cell is a known straight segment
+in {L}: points on all of them (outer square and interior cells, a few per
+cell side) are projected with the first pose, moved to the sub-pixel edge
+along the predicted image normal, undistorted, and the pose is refined by
+Levenberg–Marquardt on their point-to-line distances (each point's
+residual is its offset along the projected edge normal, so sliding along
+an edge costs nothing).
 """
 
 from __future__ import annotations
@@ -20,10 +31,16 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 from pupil_apriltags import Detector
+from scipy.optimize import least_squares
 
 from quadland.camera import CameraModel
 from quadland.geometry import FloatArray, matrix_to_euler
-from quadland.markers import APRILTAG_BLACK_CELLS, APRILTAG_FAMILY, APRILTAG_TOTAL_CELLS
+from quadland.markers import (
+    APRILTAG_BLACK_CELLS,
+    APRILTAG_FAMILY,
+    APRILTAG_TOTAL_CELLS,
+    apriltag_cells,
+)
 from quadland.messages import Attitude, LandmarkFix
 from quadland.vision.contours import refine_along_normals, sample_rays
 from quadland.vision.landmark import LandmarkDetection, check_frame
@@ -36,6 +53,14 @@ _IPPE_ORDER = (1, 0, 3, 2)
 #: Edge points per side of the black square, and how far each is searched, px.
 _EDGE_SAMPLES = 16
 _EDGE_REACH_PX = 2.5
+#: Where along each black/white cell side its edge points sit (fractions of the side).
+_CELL_EDGE_FRACTIONS = (0.25, 0.5, 0.75)
+#: Edge search reach as a fraction of the imaged cell side (stays off the next edge), px bounds.
+_CELL_REACH_FRACTION = 0.35
+_CELL_REACH_PX = (0.75, 2.0)
+#: Refinement rounds (predict, find edges, fit) and the share of edge points needed.
+_REFINE_ROUNDS = 2
+_MIN_EDGE_FRACTION = 0.5
 STRATEGY = "apriltag"
 
 
@@ -45,6 +70,48 @@ def tag_object_points(black_side_m: float) -> FloatArray:
     return np.array(
         [[-half, half, 0.0], [half, half, 0.0], [half, -half, 0.0], [-half, -half, 0.0]]
     )
+
+
+@lru_cache(maxsize=32)
+def cell_edge_model(tag_id: int, marker_size_m: float) -> tuple[FloatArray, FloatArray]:
+    """Points (N, 3) on every black/white cell boundary of the tag, in {L} (m, z = 0),
+    and the boundary's in-plane unit normal (N, 3) at each.
+
+    Cell (r, c) of :func:`~quadland.markers.apriltag_cells` (row 0 the printed
+    top) spans x ∈ [c − n/2, c + 1 − n/2]·u, y ∈ [n/2 − r − 1, n/2 − r]·u with u
+    the cell side and n the cells across (quiet zone included).
+    """
+    white = apriltag_cells(tag_id) > 127
+    cells = white.shape[0]
+    unit = marker_size_m / cells
+    fractions = np.asarray(_CELL_EDGE_FRACTIONS)
+    points, normals = [], []
+    rows, cols = np.nonzero(white[:, 1:] != white[:, :-1])  # vertical sides
+    for r, c in zip(rows, cols, strict=True):
+        x = np.full(len(fractions), c + 1 - cells / 2.0)
+        y = cells / 2.0 - r - 1 + fractions
+        points.append(np.column_stack([x, y]))
+        normals.append(np.tile([1.0, 0.0], (len(fractions), 1)))
+    rows, cols = np.nonzero(white[1:, :] != white[:-1, :])  # horizontal sides
+    for r, c in zip(rows, cols, strict=True):
+        x = c - cells / 2.0 + fractions
+        y = np.full(len(fractions), cells / 2.0 - r - 1)
+        points.append(np.column_stack([x, y]))
+        normals.append(np.tile([0.0, 1.0], (len(fractions), 1)))
+    plane = np.concatenate(points) * unit
+    zeros = np.zeros((len(plane), 1))
+    return np.hstack([plane, zeros]), np.hstack([np.concatenate(normals), zeros])
+
+
+def _edge_residuals(
+    pose: FloatArray, points: FloatArray, measured: FloatArray, normals: FloatArray
+) -> FloatArray:
+    """Offsets (N,) along the image edge normals (N, 2) from the measured edge points
+    (N, 2, normalised) to the projections of model points (N, 3) under pose (rvec, tvec)."""
+    rotation, _ = cv2.Rodrigues(pose[:3])
+    camera_points = points @ rotation.T + pose[3:]
+    error = camera_points[:, :2] / camera_points[:, 2:3] - measured
+    return np.einsum("ij,ij->i", error, normals)
 
 
 @lru_cache(maxsize=4)
@@ -74,6 +141,8 @@ class AprilTagDetector:
         self.tag_id = int(tag_id)
         self.black_side_m = size_m * APRILTAG_BLACK_CELLS / APRILTAG_TOTAL_CELLS
         self._object_points = tag_object_points(self.black_side_m)
+        self._edge_points, self._edge_normals = cell_edge_model(self.tag_id, size_m)
+        self._cell_m = size_m / APRILTAG_TOTAL_CELLS
         self._detector = shared_detector(quad_decimate, threads)
         self._rays = camera.pixel_rays().astype(np.float32)
 
@@ -136,6 +205,48 @@ class AprilTagDetector:
             refined_corners[k] = point[:2] / point[2] if abs(point[2]) > 1e-12 else np.nan
         return refined_corners
 
+    def _refine_on_cell_edges(
+        self, frame: NDArray[np.uint8], rvec: FloatArray, tvec: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """The PnP pose (rvec, tvec of {L} in the normalised camera) refined on every
+        black/white cell boundary; the given pose where too few edges are found."""
+        offset = 0.25 * self._cell_m * self._edge_normals
+        for _ in range(_REFINE_ROUNDS):
+            rotation, _ = cv2.Rodrigues(rvec)
+            camera_points = self._edge_points @ rotation.T + tvec
+            ahead = (self._edge_points + offset) @ rotation.T + tvec
+            behind = (self._edge_points - offset) @ rotation.T + tvec
+            pixels = self.camera.project(camera_points)
+            across = self.camera.project(ahead) - self.camera.project(behind)
+            cell_px = np.linalg.norm(across, axis=1) * 2.0
+            usable = np.isfinite(pixels).all(axis=1) & np.isfinite(across).all(axis=1)
+            if usable.mean() < _MIN_EDGE_FRACTION:
+                break
+            reach = float(
+                np.clip(_CELL_REACH_FRACTION * np.median(cell_px[usable]), *_CELL_REACH_PX)
+            )
+            normals_px = across[usable] / np.maximum(cell_px[usable, None] / 2.0, 1e-9)
+            refined, _ = refine_along_normals(frame, pixels[usable], normals_px, reach)
+            measured = sample_rays(self._rays, refined)
+            found = np.isfinite(measured).all(axis=1)
+            if found.sum() < _MIN_EDGE_FRACTION * len(pixels):
+                break
+            predicted = (
+                ahead[usable][:, :2] / ahead[usable][:, 2:3]
+                - behind[usable][:, :2] / behind[usable][:, 2:3]
+            )
+            normals = predicted / np.linalg.norm(predicted, axis=1, keepdims=True)
+            solution = least_squares(
+                _edge_residuals,
+                np.concatenate([rvec, tvec]),
+                method="lm",
+                args=(self._edge_points[usable][found], measured[found], normals[found]),
+            )
+            if not solution.success or not np.all(np.isfinite(solution.x)):
+                break
+            rvec, tvec = solution.x[:3], solution.x[3:]
+        return rvec, tvec
+
     def _detect(self, frame: NDArray[np.uint8], t: float) -> LandmarkDetection:
         tags = [d for d in self._detector.detect(frame) if d.tag_id == self.tag_id]
         if not tags:
@@ -156,6 +267,7 @@ class AprilTagDetector:
         )
         if not ok:
             return LandmarkDetection(t, None, "PnP failed")
+        rvec, tvec = self._refine_on_cell_edges(frame, rvec.ravel(), tvec.ravel())
         rotation_cl, _ = cv2.Rodrigues(rvec)
         rotation_lc = rotation_cl.T
         camera_l = -rotation_lc @ tvec.ravel()
