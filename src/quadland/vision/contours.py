@@ -39,8 +39,10 @@ _LEVEL_MIRROR: FloatArray = R_BC_DOWNWARD.T[:2, :2].copy()
 
 def contour_normals(points: FloatArray) -> FloatArray:
     """Unit normals (N, 2) of a closed contour (N, 2) from central differences."""
-    tangent = np.roll(points, -_TANGENT_SPAN, axis=0) - np.roll(points, _TANGENT_SPAN, axis=0)
-    length = np.linalg.norm(tangent, axis=1, keepdims=True)
+    count = len(points)
+    index = np.arange(count)
+    tangent = points[(index + _TANGENT_SPAN) % count] - points[index - _TANGENT_SPAN]
+    length = np.sqrt(np.einsum("ij,ij->i", tangent, tangent))[:, None]
     tangent = tangent / np.where(length > 0, length, 1.0)
     return np.column_stack([-tangent[:, 1], tangent[:, 0]])
 
@@ -55,24 +57,59 @@ def refine_edges(
     the point. The blur width is the median of contrast / steepest slope (a
     sharp step gives ≈ 1 px). Points without enough contrast are kept.
     """
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if points.shape[0] < 2 * _TANGENT_SPAN + 1:
-        return points, 1.0
-    return refine_along_normals(gray, points, contour_normals(points), reach_px)
+    return refine_contours(gray, [points], reach_px)[0]
+
+
+def refine_contours(
+    gray: NDArray[np.uint8], contours: list[FloatArray], reach_px: float = _PROFILE_HALF_PX
+) -> list[tuple[FloatArray, float]]:
+    """:func:`refine_edges` of several closed contours in one pass over the image."""
+    contours = [np.asarray(points, dtype=np.float64).reshape(-1, 2) for points in contours]
+    refinable = [len(points) >= 2 * _TANGENT_SPAN + 1 for points in contours]
+    chosen = [points for points, ok in zip(contours, refinable, strict=True) if ok]
+    if not chosen:
+        return [(points, 1.0) for points in contours]
+    points = np.concatenate(chosen)
+    normals = np.concatenate([contour_normals(c) for c in chosen])
+    refined, widths = _crossings(gray, points, normals, reach_px)
+    results, start = [], 0
+    for contour, ok in zip(contours, refinable, strict=True):
+        if not ok:
+            results.append((contour, 1.0))
+            continue
+        stop = start + len(contour)
+        results.append((refined[start:stop], _blur_width(widths[start:stop])))
+        start = stop
+    return results
 
 
 def refine_along_normals(
     gray: NDArray[np.uint8], points: FloatArray, normals: FloatArray, reach_px: float
 ) -> tuple[FloatArray, float]:
     """:func:`refine_edges` with the edge normals (N, 2, unit) given."""
+    refined, widths = _crossings(gray, np.asarray(points, dtype=np.float64), normals, reach_px)
+    return refined, _blur_width(widths)
+
+
+def _blur_width(widths: FloatArray) -> float:
+    """Median edge width (px) of the points where an edge was found (NaN elsewhere)."""
+    found = widths[np.isfinite(widths)]
+    return float(np.median(found)) if found.size else 1.0
+
+
+def _crossings(
+    gray: NDArray[np.uint8], points: FloatArray, normals: FloatArray, reach_px: float
+) -> tuple[FloatArray, FloatArray]:
+    """Edge points moved to their mid-level crossing, and each edge's width (px; NaN
+    where no edge with enough contrast was found and the point was kept)."""
     offsets = np.arange(-reach_px, reach_px + 1e-9, _PROFILE_STEP_PX)
-    samples = points[:, None, :] + offsets[None, :, None] * normals[:, None, :]
-    map_x = samples[..., 0].astype(np.float32)
-    map_y = samples[..., 1].astype(np.float32)
+    map_x = (points[:, 0:1] + offsets * normals[:, 0:1]).astype(np.float32)
+    map_y = (points[:, 1:2] + offsets * normals[:, 1:2]).astype(np.float32)
     profile = cv2.remap(
         gray, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    ).astype(np.float64)
-    low, high = profile.min(axis=1), profile.max(axis=1)
+    )  # uint8 gray levels (N, samples)
+    low = profile.min(axis=1).astype(np.float64)
+    high = profile.max(axis=1).astype(np.float64)
     contrast = high - low
     level = 0.5 * (low + high)
     above = profile >= level[:, None]
@@ -80,19 +117,18 @@ def refine_along_normals(
     # Crossing nearest the center of the profile.
     center = (len(offsets) - 1) / 2.0
     distance = np.abs(np.arange(len(offsets) - 1) + 0.5 - center)
-    score = np.where(crossing, distance[None, :], np.inf)
+    score = np.where(crossing, distance, np.inf)
     index = np.argmin(score, axis=1)
     rows = np.arange(points.shape[0])
     found = np.isfinite(score[rows, index]) & (contrast >= _MIN_CONTRAST)
-    before, after = profile[rows, index], profile[rows, index + 1]
-    step = after - before
+    before = profile[rows, index].astype(np.float64)
+    step = profile[rows, index + 1] - before
     fraction = np.where(np.abs(step) > 1e-9, (level - before) / np.where(step == 0, 1, step), 0.5)
     shift = offsets[index] + np.clip(fraction, 0.0, 1.0) * _PROFILE_STEP_PX
     refined = points + np.where(found, shift, 0.0)[:, None] * normals
-    slope = np.abs(np.diff(profile, axis=1)).max(axis=1) / _PROFILE_STEP_PX
-    widths = contrast[found] / np.maximum(slope[found], 1e-9)
-    blur = float(np.median(widths)) if widths.size else 1.0
-    return refined, blur
+    slope = np.abs(np.diff(profile.astype(np.int16), axis=1)).max(axis=1) / _PROFILE_STEP_PX
+    widths = np.where(found, contrast / np.maximum(slope, 1e-9), np.nan)
+    return refined, widths
 
 
 def tilt_rotation(roll: float, pitch: float) -> FloatArray:

@@ -56,7 +56,7 @@ from quadland.vision.contours import (
     level_to_pad_view,
     pad_view_to_level,
     polygon_area,
-    refine_edges,
+    refine_contours,
     sample_rays,
     to_level,
 )
@@ -548,25 +548,33 @@ class LandmarkDetector:
         return _Candidate(index, pad_view, primary.distance(descriptor), level, window_hole, keys)
 
     # -------------------------------------------------------------- pose
-    def _refined_pad_view(
+    def _refined_pad_views(
         self,
         frame: NDArray[np.uint8],
         blobs: BlobContours,
-        index: int,
+        indices: tuple[int, ...],
         window: _Window,
         rotation_vc: FloatArray,
-    ) -> tuple[FloatArray, float, FloatArray]:
-        """Sub-pixel outline of a contour: pad view, blur width (px) and frame pixels.
+    ) -> list[tuple[FloatArray, float, FloatArray]]:
+        """Sub-pixel outlines of contours: pad view, blur width (px) and frame pixels each.
 
-        Edges are found in the frame itself, searching further for a downsampled window.
+        Edges are found in the frame itself, searching further for a downsampled
+        window; all contours go through the image and the lens in one pass.
         """
-        pixels = contour_points(blobs.contours[index])
-        stride = int(np.ceil(len(pixels) / _MAX_REFINED_POINTS))
-        pixels = window.to_frame(pixels[::stride])
+        contours = []
+        for index in indices:
+            pixels = contour_points(blobs.contours[index])
+            stride = int(np.ceil(len(pixels) / _MAX_REFINED_POINTS))
+            contours.append(window.to_frame(pixels[::stride]))
         reach = 2.0 + 0.5 * (window.scale - 1)
-        refined, blur = refine_edges(frame, pixels, reach)
-        normalized = sample_rays(self._rays, refined)
-        return level_to_pad_view(to_level(normalized, rotation_vc)), blur, refined
+        refined = refine_contours(frame, contours, reach)
+        points = np.concatenate([edge for edge, _ in refined])
+        pad_view = level_to_pad_view(to_level(sample_rays(self._rays, points), rotation_vc))
+        splits = np.cumsum([len(edge) for edge, _ in refined])[:-1]
+        return [
+            (view, blur, edge)
+            for view, (edge, blur) in zip(np.split(pad_view, splits), refined, strict=True)
+        ]
 
     def _pose(
         self,
@@ -581,9 +589,12 @@ class LandmarkDetector:
     ) -> LandmarkDetection:
         config = self.config
         rotation_vc = level_rotation(self.camera.rotation_body_camera, roll, pitch)
-        outline, blur, outline_px = self._refined_pad_view(
-            frame, blobs, candidate.index, window, rotation_vc
+        inner = candidate.hole if self.design == "proposed" else None
+        holes = () if inner is None else (inner,)
+        refined = self._refined_pad_views(
+            frame, blobs, (candidate.index, *holes), window, rotation_vc
         )
+        outline, blur, outline_px = refined[0]
         if not np.all(np.isfinite(outline)):
             return LandmarkDetection(t, None, "landmark edge beyond the lens' valid disc")
         strategy = config.strategy
@@ -612,9 +623,7 @@ class LandmarkDetector:
                 pose_yaw = float(imu_yaw - config.landmark_yaw_rad)
             elif self.design == "proposed":
                 assert candidate.hole is not None
-                inner, _, _ = self._refined_pad_view(
-                    frame, blobs, candidate.hole, window, rotation_vc
-                )
+                inner = refined[1][0]
                 inner_descriptor = describe(inner)
                 if inner_descriptor is None or not np.all(np.isfinite(inner)):
                     return LandmarkDetection(t, None, "degenerate inner shape")
@@ -637,13 +646,12 @@ class LandmarkDetector:
         tilt_sigma = config.tilt_sigma_rad if self.uses_imu else config.level_tilt_sigma_rad
         covariance = fix_covariance(height, size_px, blur, tilt_sigma)
         level_size = size * (NESTED_RATIO**candidate.level if self.design == "nested" else 1.0)
-        correlation = self._correlation(
+        correlation, center_px = self._correlation(
             frame, center, height, pose_yaw, level_size, candidate.level, rotation_vc
         )
         if not correlation >= self._min_correlation:
             return LandmarkDetection(t, None, f"pattern check failed (r = {correlation:.2f})")
         fix = LandmarkFix(t=t, position=position, yaw=yaw, covariance=covariance, strategy=strategy)
-        center_px = self._pad_view_to_pixels(center.reshape(1, 2), rotation_vc)[0]
         return LandmarkDetection(t, fix, "", center_px, None, size_px)
 
     def _pad_view_to_pixels(self, pad_view: FloatArray, rotation_vc: FloatArray) -> FloatArray:
@@ -675,8 +683,9 @@ class LandmarkDetector:
         marker_size: float,
         level: int,
         rotation_vc: FloatArray,
-    ) -> float:
-        """Correlation of the frame with the marker image placed at the estimated pose.
+    ) -> tuple[float, FloatArray]:
+        """Correlation of the frame with the marker image placed at the estimated pose,
+        and the marker center's pixel (distorted; NaN where not imaged).
 
         The marker (with its white margin) is sampled on a grid and each grid
         point is carried to the frame through the estimated pad view; a blob
@@ -686,17 +695,19 @@ class LandmarkDetector:
         template, grid, interior = _verification_grid(self.design, level)
         cos_y, sin_y = np.cos(yaw), np.sin(yaw)
         rotate = np.array([[cos_y, sin_y], [-sin_y, cos_y]])  # Rz(−ψ)
-        pad_view = center + (grid * marker_size) @ rotate.T / height
-        pixels = self._pad_view_to_pixels(pad_view, rotation_vc)
+        pad_view = np.vstack([center, center + (grid * marker_size) @ rotate.T / height])
+        center_px, pixels = np.split(self._pad_view_to_pixels(pad_view, rotation_vc), [1])
+        center_px = center_px[0]
         seen = np.isfinite(pixels).all(axis=1)
         seen &= (pixels[:, 0] >= 0) & (pixels[:, 0] <= frame.shape[1] - 1)
         seen &= (pixels[:, 1] >= 0) & (pixels[:, 1] <= frame.shape[0] - 1)
         if seen.mean() < _MIN_VERIFIED_FRACTION:
-            return float("nan")
+            return float("nan"), center_px
         points = pixels[seen].astype(np.float32).reshape(1, -1, 2)
         sampled = cv2.remap(frame, points[..., 0], points[..., 1], cv2.INTER_LINEAR).ravel()
         whole = _normalized_correlation(sampled, template[seen])
         inside = interior[seen]
         if not inside.any():
-            return whole
-        return min(whole, _normalized_correlation(sampled[inside], template[seen][inside]))
+            return whole, center_px
+        inner = _normalized_correlation(sampled[inside], template[seen][inside])
+        return min(whole, inner), center_px
