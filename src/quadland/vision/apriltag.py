@@ -17,7 +17,7 @@ every boundary between a black and a white cell is a known straight segment
 in {L}: points on all of them (outer square and interior cells, a few per
 cell side) are projected with the first pose, moved to the sub-pixel edge
 along the predicted image normal, undistorted, and the pose is refined by
-Levenberg–Marquardt on their point-to-line distances (each point's
+Gauss–Newton on their point-to-line distances (each point's
 residual is its offset along the projected edge normal, so sliding along
 an edge costs nothing).
 """
@@ -31,7 +31,6 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 from pupil_apriltags import Detector
-from scipy.optimize import least_squares
 
 from quadland.camera import CameraModel
 from quadland.geometry import FloatArray, matrix_to_euler
@@ -61,6 +60,9 @@ _CELL_REACH_PX = (0.75, 2.0)
 #: Refinement rounds (predict, find edges, fit) and the share of edge points needed.
 _REFINE_ROUNDS = 2
 _MIN_EDGE_FRACTION = 0.5
+#: Gauss–Newton iterations per round and the step (rad, normalised units) that ends them.
+_GAUSS_NEWTON_ITERATIONS = 5
+_GAUSS_NEWTON_TOLERANCE = 1e-7
 STRATEGY = "apriltag"
 
 
@@ -103,15 +105,45 @@ def cell_edge_model(tag_id: int, marker_size_m: float) -> tuple[FloatArray, Floa
     return np.hstack([plane, zeros]), np.hstack([np.concatenate(normals), zeros])
 
 
-def _edge_residuals(
-    pose: FloatArray, points: FloatArray, measured: FloatArray, normals: FloatArray
-) -> FloatArray:
-    """Offsets (N,) along the image edge normals (N, 2) from the measured edge points
-    (N, 2, normalised) to the projections of model points (N, 3) under pose (rvec, tvec)."""
-    rotation, _ = cv2.Rodrigues(pose[:3])
-    camera_points = points @ rotation.T + pose[3:]
-    error = camera_points[:, :2] / camera_points[:, 2:3] - measured
-    return np.einsum("ij,ij->i", error, normals)
+def fit_pose_to_edges(
+    rotation: FloatArray,
+    translation: FloatArray,
+    points: FloatArray,
+    measured: FloatArray,
+    normals: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """Gauss–Newton on point-to-line distances: the pose (R, t: {L} → normalised camera)
+    that puts each model point (N, 3) on the image edge through its measured point
+    (N, 2, normalised) with unit normal (N, 2).
+
+    The residual of a point is n·(π(R·X + t) − m); a step perturbs the rotation on
+    the left (R ← exp(ω̂)·R), whose Jacobian is −[R·X]× at ω = 0.
+    """
+    for _ in range(_GAUSS_NEWTON_ITERATIONS):
+        rotated = points @ rotation.T
+        camera = rotated + translation
+        inverse_depth = 1.0 / camera[:, 2]
+        projected = camera[:, :2] * inverse_depth[:, None]
+        residual = np.einsum("ij,ij->i", projected - measured, normals)
+        # ∂r/∂P = (n_u, n_v, −n·π) / z
+        d_point = (
+            np.column_stack([normals, -np.einsum("ij,ij->i", normals, projected)])
+            * inverse_depth[:, None]
+        )
+        x, y, z = rotated.T
+        a, b, c = d_point.T
+        jacobian = np.column_stack(  # −(d_point·[RX]×) = RX × d_point, then ∂r/∂t = d_point
+            [y * c - z * b, z * a - x * c, x * b - y * a, a, b, c]
+        )
+        try:
+            step = np.linalg.solve(jacobian.T @ jacobian, -(jacobian.T @ residual))
+        except np.linalg.LinAlgError:
+            break
+        rotation = cv2.Rodrigues(step[:3])[0] @ rotation
+        translation = translation + step[3:]
+        if np.linalg.norm(step) < _GAUSS_NEWTON_TOLERANCE:
+            break
+    return rotation, translation
 
 
 @lru_cache(maxsize=4)
@@ -211,40 +243,40 @@ class AprilTagDetector:
         """The PnP pose (rvec, tvec of {L} in the normalised camera) refined on every
         black/white cell boundary; the given pose where too few edges are found."""
         offset = 0.25 * self._cell_m * self._edge_normals
+        count = len(self._edge_points)
+        model = np.concatenate(
+            [self._edge_points, self._edge_points + offset, self._edge_points - offset]
+        )
         for _ in range(_REFINE_ROUNDS):
             rotation, _ = cv2.Rodrigues(rvec)
-            camera_points = self._edge_points @ rotation.T + tvec
-            ahead = (self._edge_points + offset) @ rotation.T + tvec
-            behind = (self._edge_points - offset) @ rotation.T + tvec
-            pixels = self.camera.project(camera_points)
-            across = self.camera.project(ahead) - self.camera.project(behind)
-            cell_px = np.linalg.norm(across, axis=1) * 2.0
-            usable = np.isfinite(pixels).all(axis=1) & np.isfinite(across).all(axis=1)
+            camera_points = model @ rotation.T + tvec
+            if np.any(camera_points[:, 2] <= 0):
+                break
+            normalized = camera_points[:, :2] / camera_points[:, 2:3]
+            pixels = self.camera.normalized_to_pixels(self.camera.distort_normalized(normalized))
+            on_edge, ahead, behind = np.split(pixels, 3)
+            across = ahead - behind  # half a cell across the edge, px
+            cell_px = 2.0 * np.linalg.norm(across, axis=1)
+            usable = np.isfinite(sample_rays(self._rays, on_edge)).all(axis=1) & (cell_px > 0)
             if usable.mean() < _MIN_EDGE_FRACTION:
                 break
             reach = float(
                 np.clip(_CELL_REACH_FRACTION * np.median(cell_px[usable]), *_CELL_REACH_PX)
             )
-            normals_px = across[usable] / np.maximum(cell_px[usable, None] / 2.0, 1e-9)
-            refined, _ = refine_along_normals(frame, pixels[usable], normals_px, reach)
+            normals_px = across[usable] / (cell_px[usable, None] / 2.0)
+            refined, _ = refine_along_normals(frame, on_edge[usable], normals_px, reach)
             measured = sample_rays(self._rays, refined)
             found = np.isfinite(measured).all(axis=1)
-            if found.sum() < _MIN_EDGE_FRACTION * len(pixels):
+            if found.sum() < _MIN_EDGE_FRACTION * count:
                 break
-            predicted = (
-                ahead[usable][:, :2] / ahead[usable][:, 2:3]
-                - behind[usable][:, :2] / behind[usable][:, 2:3]
-            )
+            predicted = (normalized[count : 2 * count] - normalized[2 * count :])[usable]
             normals = predicted / np.linalg.norm(predicted, axis=1, keepdims=True)
-            solution = least_squares(
-                _edge_residuals,
-                np.concatenate([rvec, tvec]),
-                method="lm",
-                args=(self._edge_points[usable][found], measured[found], normals[found]),
+            rotation, translation = fit_pose_to_edges(
+                rotation, tvec, self._edge_points[usable][found], measured[found], normals[found]
             )
-            if not solution.success or not np.all(np.isfinite(solution.x)):
+            if not (np.all(np.isfinite(rotation)) and np.all(np.isfinite(translation))):
                 break
-            rvec, tvec = solution.x[:3], solution.x[3:]
+            rvec, tvec = cv2.Rodrigues(rotation)[0].ravel(), translation
         return rvec, tvec
 
     def _detect(self, frame: NDArray[np.uint8], t: float) -> LandmarkDetection:
