@@ -94,7 +94,18 @@ def refine_along_normals(
 def _blur_width(widths: FloatArray) -> float:
     """Median edge width (px) of the points where an edge was found (NaN elsewhere)."""
     found = widths[np.isfinite(widths)]
-    return float(np.median(found)) if found.size else 1.0
+    return median(found) if found.size else 1.0
+
+
+def median(values: FloatArray) -> float:
+    """Median of a non-empty 1-D array of finite values: ``np.median`` without its
+    general-purpose overhead (a partition, no copy-sort; the value is the same)."""
+    count = len(values)
+    middle = count // 2
+    if count % 2:
+        return float(np.partition(values, middle)[middle])
+    low, high = np.partition(values, (middle - 1, middle))[middle - 1 : middle + 1]
+    return float(0.5 * (low + high))
 
 
 def _crossings(

@@ -55,17 +55,39 @@ class Descriptor:
     area: float
 
 
-def describe(points: FloatArray, hole_area: float = 0.0) -> Descriptor | None:
-    """Descriptor of a closed contour (N, 2) whose holes cover ``hole_area``; None if degenerate."""
+def _contour_moments(
+    points: FloatArray,
+) -> tuple[FloatArray, FloatArray, NDArray[np.float32], dict] | None:
+    """(points (N, 2), their mean, the centred contour scaled by _MOMENT_SCALE, its cv2
+    moments), or None for fewer than 5 points, a non-finite point or a zero area."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if points.shape[0] < 5 or not np.all(np.isfinite(points)):
         return None
     origin = points.mean(axis=0)
     scaled = ((points - origin) * _MOMENT_SCALE).astype(np.float32)
     moments = cv2.moments(scaled)
-    m00 = moments["m00"]
-    if abs(m00) < 1e-9:
+    if abs(moments["m00"]) < 1e-9:
         return None
+    return points, origin, scaled, moments
+
+
+def _centroid(origin: FloatArray, moments: dict) -> FloatArray:
+    return origin + np.array([moments["m10"], moments["m01"]]) / moments["m00"] / _MOMENT_SCALE
+
+
+def area_centroid(points: FloatArray) -> FloatArray | None:
+    """Area centroid (2,) of a closed contour (N, 2): :func:`describe`'s ``center`` alone."""
+    described = _contour_moments(points)
+    return None if described is None else _centroid(described[1], described[3])
+
+
+def describe(points: FloatArray, hole_area: float = 0.0) -> Descriptor | None:
+    """Descriptor of a closed contour (N, 2) whose holes cover ``hole_area``; None if degenerate."""
+    described = _contour_moments(points)
+    if described is None:
+        return None
+    points, origin, scaled, moments = described
+    m00 = moments["m00"]
     hu = cv2.HuMoments(moments).ravel()
     hu_features = np.abs(hu) ** (1.0 / _HU_ROOTS)
     mu20, mu02, mu11 = moments["mu20"] / m00, moments["mu02"] / m00, moments["mu11"] / m00
@@ -85,10 +107,9 @@ def describe(points: FloatArray, hole_area: float = 0.0) -> Descriptor | None:
             ],
         ]
     )
-    center = origin + np.array([moments["m10"], moments["m01"]]) / m00 / _MOMENT_SCALE
     return Descriptor(
         features=features,
-        center=center,
+        center=_centroid(origin, moments),
         diagonal=float(np.hypot(rect_w, rect_h)) / _MOMENT_SCALE,
         orientation=0.5 * float(np.arctan2(2.0 * mu11, mu20 - mu02)),
         area=area,

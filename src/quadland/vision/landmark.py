@@ -63,6 +63,7 @@ from quadland.vision.contours import (
 from quadland.vision.descriptors import (
     BlobContours,
     ShapeModel,
+    area_centroid,
     contour_points,
     describe,
     design_models,
@@ -351,7 +352,9 @@ class LandmarkDetector:
         if found is None:
             return LandmarkDetection(t, None, "no landmark")
         blobs, candidate, window = found
-        detection = self._pose(frame, t, roll, pitch, attitude, blobs, candidate, window)
+        detection = self._pose(
+            frame, t, roll, pitch, rotation_vc, attitude, blobs, candidate, window
+        )
         if detection.fix is None:
             self._state = _TrackState(last_fix=state.last_fix)
             return detection
@@ -582,13 +585,14 @@ class LandmarkDetector:
         t: float,
         roll: float,
         pitch: float,
+        rotation_vc: FloatArray,
         attitude: Attitude | None,
         blobs: BlobContours,
         candidate: _Candidate,
         window: _Window,
     ) -> LandmarkDetection:
+        """Pose from the chosen blob; ``rotation_vc`` is the level rotation of (roll, pitch)."""
         config = self.config
-        rotation_vc = level_rotation(self.camera.rotation_body_camera, roll, pitch)
         inner = candidate.hole if self.design == "proposed" else None
         holes = () if inner is None else (inner,)
         refined = self._refined_pad_views(
@@ -603,10 +607,10 @@ class LandmarkDetector:
         if self.design == "modified_h":
             center, diagonal, side = fit_box(outline)
             height = H_BOX_DIAGONAL * size / diagonal
-            hint = describe(outline)
-            if hint is None:
+            centroid = area_centroid(outline)
+            if centroid is None:
                 return LandmarkDetection(t, None, "degenerate outline")
-            up = up_angle(side, hint.center - center)
+            up = up_angle(side, centroid - center)
             yaw = yaw_from_up_direction(up)
             pose_yaw = yaw
         else:
@@ -624,15 +628,15 @@ class LandmarkDetector:
             elif self.design == "proposed":
                 assert candidate.hole is not None
                 inner = refined[1][0]
-                inner_descriptor = describe(inner)
-                if inner_descriptor is None or not np.all(np.isfinite(inner)):
+                inner_centroid = area_centroid(inner)
+                if inner_centroid is None:
                     return LandmarkDetection(t, None, "degenerate inner shape")
                 inner_center, _, side = fit_box(inner)
-                up = up_angle(side, inner_descriptor.center - inner_center)
+                up = up_angle(side, inner_centroid - inner_center)
                 yaw = pose_yaw = yaw_from_up_direction(up)
             else:
-                keys = np.array([describe(self._pad_view(blobs.contours[k], window, rotation_vc))
-                                 .center for k in candidate.keys])  # fmt: skip
+                keys = np.array([area_centroid(self._pad_view(blobs.contours[k], window,
+                                 rotation_vc)) for k in candidate.keys])  # fmt: skip
                 direction = keys.mean(axis=0) - center
                 yaw = pose_yaw = yaw_from_up_direction(
                     float(np.arctan2(direction[1], direction[0]))

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from quadland.geometry import R_BC_DOWNWARD, FloatArray, euler_to_matrix, wrap_angle
-from quadland.vision.contours import pad_view_to_level
+from quadland.vision.contours import median, pad_view_to_level
 
 #: Coordinates are scaled by this before cv2's float32 fitting routines.
 _FIT_SCALE = 1000.0
@@ -72,8 +72,8 @@ def fit_box(points: FloatArray) -> tuple[FloatArray, float, float]:
     for k in range(2):
         low, high = local[:, k].min(), local[:, k].max()
         band = _BOX_SIDE_BAND * (high - low)
-        lows[k] = np.median(local[local[:, k] <= low + band, k])
-        highs[k] = np.median(local[local[:, k] >= high - band, k])
+        lows[k] = median(local[local[:, k] <= low + band, k])
+        highs[k] = median(local[local[:, k] >= high - band, k])
     center = axes.T @ ((lows + highs) / 2.0)
     return center, float(np.hypot(*(highs - lows))), angle
 

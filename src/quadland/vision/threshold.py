@@ -55,7 +55,8 @@ def partitioned_threshold(
     rows, cols = gray.shape
     blocks = int(max(1, min(blocks, rows, cols)))
     row_edges, col_edges = _block_edges(rows, blocks), _block_edges(cols, blocks)
-    mask = None if valid is None else np.where(valid, np.uint8(255), np.uint8(0))
+    all_valid = valid is None or bool(valid.all())
+    mask = None if all_valid else np.where(valid, np.uint8(255), np.uint8(0))
     binary = np.zeros((rows, cols), dtype=np.uint8)
     for r0, r1 in itertools.pairwise(row_edges):
         for c0, c1 in itertools.pairwise(col_edges):

@@ -1,0 +1,34 @@
+"""Contour helpers: the fast median and the one-pass refinement of several contours."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from landmark_scene import render_view
+
+from quadland.camera import vrep_512
+from quadland.vision.contours import median, refine_contours, refine_edges
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6), min_size=1, max_size=80))
+def test_median_is_numpys(values: list[float]) -> None:
+    array = np.array(values)
+    assert median(array) == float(np.median(array))
+
+
+def test_refining_contours_together_equals_refining_each() -> None:
+    camera = vrep_512()
+    image = render_view(camera, "proposed", 0.2, np.array([0.0, 0.0, 0.5]), (0.0, 0.0, 0.3))
+    angles = np.linspace(0.0, 2.0 * np.pi, 90, endpoint=False)
+    center = np.array([camera.cx, camera.cy])
+    outer = center + 60.0 * np.column_stack([np.cos(angles), np.sin(angles)])
+    inner = center + 20.0 * np.column_stack([np.cos(angles[::2]), np.sin(angles[::2])])
+    tiny = center[None, :] + np.ones((3, 2))  # too short for normals: kept as given
+    together = refine_contours(image, [outer, tiny, inner], 2.0)
+    for (points, blur), alone in zip(together, [outer, tiny, inner], strict=True):
+        expected_points, expected_blur = refine_edges(image, alone, 2.0)
+        assert np.array_equal(points, expected_points)
+        assert blur == expected_blur
+    assert not np.array_equal(together[0][0], outer)  # the disc's edge did move them
