@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from landmark_scene import attitude_message, render_view
@@ -12,6 +13,7 @@ from quadland.geometry import euler_to_matrix, wrap_angle
 from quadland.markers import marker_image
 from quadland.vision.descriptors import describe, design_models, find_blobs
 from quadland.vision.landmark import LandmarkConfig, LandmarkDetector
+from quadland.vision.landmark_pose import modified_h_polygon, polygon_homography
 from quadland.vision.strategies import make_detector
 from quadland.vision.threshold import partitioned_threshold
 
@@ -46,15 +48,18 @@ def _pose_errors(strategy: str, design: str, size: float | None, pose, camera=CA
     return error, yaw_error, detection
 
 
+def _aimed(pose):
+    """A pose shifted so the optical axis meets the ground near the marker."""
+    height, roll, pitch, yaw, x, y = pose
+    rotation = euler_to_matrix(np.deg2rad(roll), np.deg2rad(pitch), np.deg2rad(yaw))
+    axis = rotation @ CAMERA.rotation_body_camera[:, 2]
+    hit = -axis[:2] / axis[2] * height
+    return (height, roll, pitch, yaw, x - hit[0], y - hit[1])
+
+
 def _in_view_poses():
     """POSES shifted so the optical axis meets the ground near the marker."""
-    poses = []
-    for height, roll, pitch, yaw, x, y in POSES:
-        rotation = euler_to_matrix(np.deg2rad(roll), np.deg2rad(pitch), np.deg2rad(yaw))
-        axis = rotation @ CAMERA.rotation_body_camera[:, 2]
-        hit = -axis[:2] / axis[2] * height
-        poses.append((height, roll, pitch, yaw, x - hit[0], y - hit[1]))
-    return poses
+    return [_aimed(pose) for pose in POSES]
 
 
 @pytest.mark.parametrize("pose", _in_view_poses())
@@ -225,3 +230,33 @@ def test_proposed_imu_on_simulator_frames(simulator_renderer, pose) -> None:
     assert np.all(np.abs(error[:2]) < 0.003 + 0.004 * height)
     assert abs(error[2]) < 0.003 + 0.01 * height
     assert np.rad2deg(abs(wrap_angle(detection.fix.yaw - attitude[2]))) < 1.5
+
+
+@pytest.mark.parametrize(
+    "pose", [(0.53, 13.9, 18.4, 29.6), (0.72, 19.4, 16.5, 87.8), (0.86, 19.1, 13.1, 45.0)]
+)
+def test_strategy_i_keeps_the_yaw_and_its_fix_in_perspective(pose) -> None:
+    """Tilted views where, without de-rotation, the level similarity's pattern
+    check fails or the centroid's up hint picks a side 90° off (both seen without
+    the homography); the H's corners confirm the marker and fix the up side."""
+    height, roll, pitch, _ = pose
+    error, yaw_error, _ = _pose_errors("modified_h", "modified_h", 0.2, _aimed((*pose, 0.1, 0.0)))
+    assert yaw_error < 8.0
+    assert np.linalg.norm(error[:2]) < 1.2 * height * np.tan(np.deg2rad(np.hypot(roll, pitch)))
+
+
+def test_polygon_homography_recovers_a_perspective_h_and_rejects_a_disc() -> None:
+    model = modified_h_polygon()
+    truth = np.array([[0.9, 0.15, 0.3], [-0.1, 1.1, -0.2], [0.25, -0.2, 1.0]])
+    # A dense outline: 12 points along each side of the warped H.
+    fractions = np.linspace(0.0, 1.0, 12, endpoint=False)[:, None]
+    dense = np.concatenate(
+        [a + fractions * (b - a) for a, b in zip(model, np.roll(model, -1, axis=0), strict=True)]
+    )
+    outline = cv2.perspectiveTransform(dense.reshape(-1, 1, 2), truth).reshape(-1, 2)
+    found = polygon_homography(outline, model, 0.02)
+    assert found is not None
+    assert np.allclose(found / found[2, 2], truth / truth[2, 2], atol=1e-6)
+    angles = np.linspace(0.0, 2.0 * np.pi, 120, endpoint=False)
+    disc = np.column_stack([np.cos(angles), np.sin(angles)])
+    assert polygon_homography(disc, model, 0.02) is None

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -75,6 +76,8 @@ from quadland.vision.landmark_pose import (
     fit_box,
     fit_circle,
     fix_covariance,
+    modified_h_polygon,
+    polygon_homography,
     up_angle,
     yaw_from_up_direction,
 )
@@ -91,6 +94,12 @@ _FILL_FEATURE = 9
 _PIXEL_RECT_FILL_TOLERANCE = 0.15
 #: Contours are thinned to at most this many points before sub-pixel refinement.
 _MAX_REFINED_POINTS = 120
+#: Strategy I's perspective pattern check: the H's outline and the largest RMS corner
+#: error of its homography fit, as a fraction of the outline's extent.
+_H_POLYGON = modified_h_polygon()
+_MAX_POLYGON_RMS = 0.02
+#: The marker's +y axis (from its center), units of the marker size, for cv2.
+_UP_AXIS = np.array([[[0.0, 0.0]], [[0.0, 0.25]]])
 #: Smallest pixel area of a nested level's disc (≈ 40 px across: keys ≥ 5 px).
 _NESTED_MIN_AREA_PX = 1250.0
 
@@ -604,13 +613,22 @@ class LandmarkDetector:
         strategy = config.strategy
         size = config.size_m
         yaw: float | None
+        homography: FloatArray | None = None
         if self.design == "modified_h":
             center, diagonal, side = fit_box(outline)
             height = H_BOX_DIAGONAL * size / diagonal
             centroid = area_centroid(outline)
             if centroid is None:
                 return LandmarkDetection(t, None, "degenerate outline")
-            up = up_angle(side, centroid - center)
+            up_hint = centroid - center
+            if not self.uses_imu:
+                # Not de-rotated, a tilted view is in perspective: the raised bar's
+                # pull on the centroid can be lost in it, the corners' order is not.
+                homography = polygon_homography(outline, _H_POLYGON, _MAX_POLYGON_RMS)
+                if homography is not None:
+                    ends = cv2.perspectiveTransform(_UP_AXIS, homography).reshape(2, 2)
+                    up_hint = ends[1] - ends[0]
+            up = up_angle(side, up_hint)
             yaw = yaw_from_up_direction(up)
             pose_yaw = yaw
         else:
@@ -650,9 +668,17 @@ class LandmarkDetector:
         tilt_sigma = config.tilt_sigma_rad if self.uses_imu else config.level_tilt_sigma_rad
         covariance = fix_covariance(height, size_px, blur, tilt_sigma)
         level_size = size * (NESTED_RATIO**candidate.level if self.design == "nested" else 1.0)
+        cos_y, sin_y = np.cos(pose_yaw), np.sin(pose_yaw)
+        rotate = np.array([[cos_y, sin_y], [-sin_y, cos_y]])  # Rz(−ψ)
         correlation, center_px = self._correlation(
-            frame, center, height, pose_yaw, level_size, candidate.level, rotation_vc
+            frame,
+            lambda grid: center + (grid * level_size) @ rotate.T / height,
+            candidate.level,
+            rotation_vc,
         )
+        if not correlation >= self._min_correlation and homography is not None:
+            second = self._perspective_correlation(frame, homography, rotation_vc)
+            correlation = second if second >= self._min_correlation else correlation
         if not correlation >= self._min_correlation:
             return LandmarkDetection(t, None, f"pattern check failed (r = {correlation:.2f})")
         fix = LandmarkFix(t=t, position=position, yaw=yaw, covariance=covariance, strategy=strategy)
@@ -678,13 +704,27 @@ class LandmarkDetector:
         pixels[~valid] = np.nan
         return pixels
 
+    def _perspective_correlation(
+        self, frame: NDArray[np.uint8], homography: FloatArray, rotation_vc: FloatArray
+    ) -> float:
+        """Strategy I's second chance: the pattern check with the marker placed by the
+        homography (marker units → pad view) of the H's 12 outline corners, since a
+        tilted camera (not de-rotated) sees the marker in perspective, not as the
+        similarity implied by the level pose."""
+        correlation, _ = self._correlation(
+            frame,
+            lambda grid: cv2.perspectiveTransform(grid.reshape(-1, 1, 2), homography).reshape(
+                -1, 2
+            ),
+            0,
+            rotation_vc,
+        )
+        return correlation
+
     def _correlation(
         self,
         frame: NDArray[np.uint8],
-        center: FloatArray,
-        height: float,
-        yaw: float,
-        marker_size: float,
+        placement: Callable[[FloatArray], FloatArray],
         level: int,
         rotation_vc: FloatArray,
     ) -> tuple[float, FloatArray]:
@@ -692,14 +732,13 @@ class LandmarkDetector:
         and the marker center's pixel (distorted; NaN where not imaged).
 
         The marker (with its white margin) is sampled on a grid and each grid
-        point is carried to the frame through the estimated pad view; a blob
+        point is carried to the frame through ``placement`` (grid points in
+        units of the marker size, {L} axes → pad view) and the pad view; a blob
         that merely resembles the marker's outline (a ring, a letter) does not
         reproduce its inside and margin.
         """
         template, grid, interior = _verification_grid(self.design, level)
-        cos_y, sin_y = np.cos(yaw), np.sin(yaw)
-        rotate = np.array([[cos_y, sin_y], [-sin_y, cos_y]])  # Rz(−ψ)
-        pad_view = np.vstack([center, center + (grid * marker_size) @ rotate.T / height])
+        pad_view = placement(np.vstack([np.zeros((1, 2)), grid]))
         center_px, pixels = np.split(self._pad_view_to_pixels(pad_view, rotation_vc), [1])
         center_px = center_px[0]
         seen = np.isfinite(pixels).all(axis=1)

@@ -15,12 +15,15 @@ import cv2
 import numpy as np
 
 from quadland.geometry import R_BC_DOWNWARD, FloatArray, euler_to_matrix, wrap_angle
+from quadland.markers import H_BAR_Y, H_HALF_HEIGHT, H_LEG_X
 from quadland.vision.contours import median, pad_view_to_level
 
 #: Coordinates are scaled by this before cv2's float32 fitting routines.
 _FIT_SCALE = 1000.0
 #: Width of the band (fraction of the box's extent) whose points place a box side.
 _BOX_SIDE_BAND = 0.04
+#: Douglas–Peucker tolerances tried when simplifying an outline to a polygon.
+_POLYGON_TOLERANCES = (0.015, 0.025, 0.035, 0.045)
 
 
 def yaw_from_up_direction(angle_of_up: float) -> float:
@@ -76,6 +79,64 @@ def fit_box(points: FloatArray) -> tuple[FloatArray, float, float]:
         highs[k] = median(local[local[:, k] >= high - band, k])
     center = axes.T @ ((lows + highs) / 2.0)
     return center, float(np.hypot(*(highs - lows))), angle
+
+
+def modified_h_polygon() -> FloatArray:
+    """The modified H's 12 outline vertices (12, 2), units of the marker size, {L} axes
+    (y up), counter-clockwise from the left leg's bottom-left corner."""
+    inner, outer = H_LEG_X
+    low, high = H_BAR_Y
+    half = H_HALF_HEIGHT
+    return np.array(
+        [
+            (-outer, -half), (-inner, -half), (-inner, low), (inner, low),
+            (inner, -half), (outer, -half), (outer, half), (inner, half),
+            (inner, high), (-inner, high), (-inner, half), (-outer, half),
+        ]
+    )  # fmt: skip
+
+
+def _signed_area(polygon: FloatArray) -> float:
+    """Shoelace area (positive counter-clockwise in axes with y up)."""
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def polygon_homography(outline: FloatArray, model: FloatArray, max_rms: float) -> FloatArray | None:
+    """Homography (3, 3) taking a model polygon (M, 2, counter-clockwise) onto an outline
+    (N, 2) whose simplified polygon has the same M vertices, or None.
+
+    The outline is simplified (Douglas–Peucker, the smallest tolerance of
+    _POLYGON_TOLERANCES, in fractions of its extent, that leaves at most M
+    vertices: blur rounds the corners into extra ones); each cyclic order of
+    its vertices is fitted and the best kept, if its RMS vertex error is below
+    ``max_rms`` times the outline's extent.
+    """
+    points = np.asarray(outline, dtype=np.float64)
+    extent = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+    if not np.isfinite(extent) or extent <= 0:
+        return None
+    scaled = (points * (_FIT_SCALE / extent)).astype(np.float32).reshape(-1, 1, 2)
+    for tolerance in _POLYGON_TOLERANCES:
+        polygon = cv2.approxPolyDP(scaled, tolerance * _FIT_SCALE, closed=True).reshape(-1, 2)
+        if len(polygon) <= len(model):
+            break
+    if len(polygon) != len(model):
+        return None
+    polygon = polygon.astype(np.float64) * (extent / _FIT_SCALE)
+    if _signed_area(polygon) < 0:
+        polygon = polygon[::-1]
+    best, best_rms = None, np.inf
+    for shift in range(len(model)):
+        target = np.roll(polygon, shift, axis=0)
+        homography, _ = cv2.findHomography(model, target, 0)
+        if homography is None:
+            continue
+        mapped = cv2.perspectiveTransform(model.reshape(-1, 1, 2), homography).reshape(-1, 2)
+        rms = float(np.sqrt(np.mean(np.sum((mapped - target) ** 2, axis=1))))
+        if rms < best_rms:
+            best, best_rms = homography, rms
+    return best if best_rms <= max_rms * extent else None
 
 
 def up_angle(side_angle: float, up_hint: FloatArray) -> float:
