@@ -108,9 +108,9 @@ def polygon_homography(outline: FloatArray, model: FloatArray, max_rms: float) -
 
     The outline is simplified (Douglas–Peucker, the smallest tolerance of
     _POLYGON_TOLERANCES, in fractions of its extent, that leaves at most M
-    vertices: blur rounds the corners into extra ones); each cyclic order of
-    its vertices is fitted and the best kept, if its RMS vertex error is below
-    ``max_rms`` times the outline's extent.
+    vertices: blur rounds the corners into extra ones); the cyclic order of its
+    vertices that an affine map fits best is fitted with a homography, kept if
+    its RMS vertex error is below ``max_rms`` times the outline's extent.
     """
     points = np.asarray(outline, dtype=np.float64)
     extent = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
@@ -126,17 +126,19 @@ def polygon_homography(outline: FloatArray, model: FloatArray, max_rms: float) -
     polygon = polygon.astype(np.float64) * (extent / _FIT_SCALE)
     if _signed_area(polygon) < 0:
         polygon = polygon[::-1]
-    best, best_rms = None, np.inf
-    for shift in range(len(model)):
-        target = np.roll(polygon, shift, axis=0)
-        homography, _ = cv2.findHomography(model, target, 0)
-        if homography is None:
-            continue
-        mapped = cv2.perspectiveTransform(model.reshape(-1, 1, 2), homography).reshape(-1, 2)
-        rms = float(np.sqrt(np.mean(np.sum((mapped - target) ** 2, axis=1))))
-        if rms < best_rms:
-            best, best_rms = homography, rms
-    return best if best_rms <= max_rms * extent else None
+    # The vertex order: the cyclic shift whose affine fit (one pseudo-inverse for all
+    # shifts) leaves the least error; then the homography of that order alone.
+    design = np.column_stack([model, np.ones(len(model))])
+    shifts = np.stack([np.roll(polygon, shift, axis=0) for shift in range(len(model))])
+    affine = np.linalg.pinv(design) @ shifts  # (shifts, 3, 2)
+    errors = np.sum((design @ affine - shifts) ** 2, axis=(1, 2))
+    target = shifts[int(np.argmin(errors))]
+    homography, _ = cv2.findHomography(model, target, 0)
+    if homography is None:
+        return None
+    mapped = cv2.perspectiveTransform(model.reshape(-1, 1, 2), homography).reshape(-1, 2)
+    rms = float(np.sqrt(np.mean(np.sum((mapped - target) ** 2, axis=1))))
+    return homography if rms <= max_rms * extent else None
 
 
 def up_angle(side_angle: float, up_hint: FloatArray) -> float:
