@@ -687,20 +687,22 @@ class LandmarkDetector:
     def _pad_view_to_pixels(self, pad_view: FloatArray, rotation_vc: FloatArray) -> FloatArray:
         """Distorted pixels (N, 2) of pad-view points (N, 2); NaN where no ray is imaged."""
         level = pad_view_to_level(pad_view)
-        rays = np.column_stack([level, np.ones(len(level))]) @ rotation_vc  # (R_VCᵀ r)ᵀ
+        rays = level @ rotation_vc[:2] + rotation_vc[2]  # (R_VCᵀ [q, 1])ᵀ
         with np.errstate(divide="ignore", invalid="ignore"):
             normalized = rays[:, :2] / rays[:, 2:3]
         pixels = self.camera.normalized_to_pixels(self.camera.distort_normalized(normalized))
-        nearest = np.rint(np.nan_to_num(pixels, nan=-1.0)).astype(np.intp)
-        inside = (
-            (rays[:, 2] > 0)
-            & (nearest[:, 0] >= 0)
-            & (nearest[:, 0] < self.camera.width)
-            & (nearest[:, 1] >= 0)
-            & (nearest[:, 1] < self.camera.height)
-        )
+        with np.errstate(invalid="ignore"):
+            nearest = np.rint(pixels)
+            inside = (
+                (rays[:, 2] > 0)
+                & (nearest[:, 0] >= 0)
+                & (nearest[:, 0] <= self.camera.width - 1)
+                & (nearest[:, 1] >= 0)
+                & (nearest[:, 1] <= self.camera.height - 1)
+            )
+        columns, rows = nearest[inside].astype(np.intp).T
         valid = np.zeros(len(pixels), dtype=bool)
-        valid[inside] = self._valid[nearest[inside, 1], nearest[inside, 0]]
+        valid[inside] = self._valid[rows, columns]
         pixels[~valid] = np.nan
         return pixels
 
