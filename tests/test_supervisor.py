@@ -181,3 +181,37 @@ def test_estimate_quality_rules():
     # z − σ_z must stay above zero: 0.05 m with σ 0.1 m is not enough
     assert "sigma" in estimate_problem(estimate(z=0.05, variance=0.01), 10.0, config)
     assert "old" in estimate_problem(estimate(), 10.2, config)
+
+
+def test_a_brief_poor_estimate_keeps_flying_a_long_one_hard_lands() -> None:
+    """F2 waits for poor_for_s of poor estimates; meanwhile the latest estimate flies."""
+    import numpy as np
+
+    from quadland.control.config import default_control_config
+    from quadland.messages import Attitude, StateEstimate
+    from quadland.supervisor import Event, FlightState, OperatorCommand, Supervisor
+
+    config = default_control_config()
+    grace = config.estimate.poor_for_s
+    supervisor = Supervisor(config)
+
+    def estimate(t: float, valid: bool) -> StateEstimate:
+        return StateEstimate(t, np.array([0.0, 0.0, 0.8]), np.zeros(3), Attitude(t, 0, 0, 0),
+                             np.eye(6) * 1e-4, valid)  # fmt: skip
+
+    supervisor.submit(OperatorCommand(Event.HOVER, points=((0.0, 0.0, 0.8),)))
+    supervisor.machine.state = FlightState.HOVER  # airborne, closed loop
+    t = 0.0
+    for _ in range(10):
+        t += 0.01
+        supervisor.step(t, estimate(t, True))
+    poor_start = t + 0.01
+    while t < poor_start + 0.9 * grace:
+        t += 0.01
+        command = supervisor.step(t, estimate(t, False))
+        assert supervisor.state is FlightState.HOVER
+        assert command.thrust > 0.5 * config.vehicle.hover_thrust_n  # still flying closed loop
+    while t < poor_start + 1.5 * grace:
+        t += 0.01
+        supervisor.step(t, estimate(t, False))
+    assert supervisor.state is FlightState.HARD_LAND

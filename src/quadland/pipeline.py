@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from quadland.camera import CameraModel
 from quadland.config import StrictModel
@@ -98,6 +98,14 @@ class PipelineConfig(StrictModel):
         le=2,
         description="Fixed latency of a frame's measurements, s; None: measured wall time.",
     )
+    @field_validator("ekf", mode="before")
+    @classmethod
+    def _latency_aware_by_default(cls, value: object) -> object:
+        """A partial ``ekf:`` section keeps the latency-aware freshness unless it sets its own."""
+        if isinstance(value, dict) and "quality" not in value:
+            return {**value, "quality": _LATENCY_AWARE_QUALITY.model_dump()}
+        return value
+
     landing_site_m: Vector3 = Field(
         (0.0, 0.0, 0.0), description="Where to land in the landmark frame {L}, m."
     )

@@ -313,6 +313,7 @@ class Supervisor:
         self._last_good: StateEstimate | None = None
         self._latest: StateEstimate | None = None
         self._take_off_point: FloatArray | None = None
+        self._poor_since: float | None = None
 
     @property
     def state(self) -> FlightState:
@@ -343,11 +344,21 @@ class Supervisor:
         dt = 0.0 if self._last_t is None else max(t - self._last_t, 0.0)
         self._last_t = t
         problem = estimate_problem(estimate, t, self.config.estimate)
-        usable = estimate if problem is None else None
+        if problem is None:
+            self._poor_since = None
+        elif self._poor_since is None:
+            self._poor_since = t
+        within_grace = (
+            problem is not None
+            and estimate is not None
+            and self._last_good is not None
+            and t - self._poor_since < self.config.estimate.poor_for_s  # type: ignore[operator]
+        )
+        usable = estimate if problem is None or within_grace else None
         if estimate is not None:
             self._latest = estimate
-        if usable is not None:
-            self._last_good = usable
+        if problem is None:
+            self._last_good = estimate
         reported = landmark_seen_at is not LandmarkSightings.NOT_REPORTED
         seen_at = None if isinstance(landmark_seen_at, LandmarkSightings) else landmark_seen_at
         inputs = ControlInputs(
@@ -371,7 +382,7 @@ class Supervisor:
             triggers.append(Trigger(automatic, outcome.reason))
         if outcome.notice:
             triggers.append(Trigger(Event.LANDING_PHASE, outcome.notice))
-        if problem is not None and self.manoeuvre.needs_estimate:
+        if problem is not None and not within_grace and self.manoeuvre.needs_estimate:
             triggers.append(Trigger(Event.POOR_ESTIMATE, problem))
         transition = self.machine.fire(t, triggers)
         if transition is None or transition.trigger.event is Event.LANDING_PHASE:

@@ -176,10 +176,17 @@ class TouchdownConfig(StrictModel):
 
 class EstimateQualityConfig(StrictModel):
     """A state estimate is good when x, y, z variances are each below
-    max_position_variance_m2, z − σ_z > 0, and it is younger than max_age_s."""
+    max_position_variance_m2, z − σ_z > 0, and it is younger than max_age_s.
+
+    poor_for_s: a poor estimate raises F2 only once it has stayed poor this long;
+    until then the closed loop keeps flying on the latest estimate, which the
+    filter propagates on the IMU (a single late or rejected fix right after
+    take-off must not throw the vehicle into an open-loop hard land).
+    """
 
     max_position_variance_m2: float = Field(1.0, gt=0)
     max_age_s: float = Field(0.1, gt=0)
+    poor_for_s: float = Field(0.3, ge=0, description="s")
 
 
 class ManoeuvreConfig(StrictModel):

@@ -65,3 +65,4 @@ manoeuvres:
 estimate:
   max_position_variance_m2: 1.0
   max_age_s: 0.1
+  poor_for_s: 0.3                 # F2 only after this long poor; fly the IMU-propagated estimate meanwhile
