@@ -13,47 +13,18 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.console import Console
-from rich.table import Table
+
+from quadland.cli.checks import CHECK_TIMEOUT_S, CheckList, check_camera
 
 if TYPE_CHECKING:
     from quadland.vehicles.cameras import ThreadedCamera
     from quadland.vehicles.mavlink import MavlinkBackend, MavlinkConfig
     from quadland.vision.strategies import FrameDetector
-
-#: How long the start-up checks wait for the first frame / attitude, s.
-CHECK_TIMEOUT_S = 3.0
-
-
-@dataclass
-class CheckList:
-    """Start-up checks: (name, passed, detail) in the order they ran."""
-
-    rows: list[tuple[str, bool, str]] = field(default_factory=list)
-    title: str = "quadland companion: pre-flight checks"
-
-    def add(self, name: str, passed: bool, detail: str) -> bool:
-        self.rows.append((name, passed, detail))
-        return passed
-
-    @property
-    def passed(self) -> bool:
-        return all(ok for _, ok, _ in self.rows)
-
-    def table(self) -> Table:
-        table = Table(title=self.title)
-        table.add_column("check")
-        table.add_column("", justify="center")
-        table.add_column("detail")
-        for name, ok, detail in self.rows:
-            table.add_row(name, "[green]ok[/]" if ok else "[bold red]FAIL[/]", detail)
-        return table
-
 
 def register(app: typer.Typer) -> None:
     @app.command()
@@ -88,7 +59,7 @@ def register(app: typer.Typer) -> None:
         if autopilot not in ("ardupilot", "px4"):
             raise QuadlandError(f"--autopilot {autopilot}: choose ardupilot or px4")
         url = f"{mavlink_url},{baud}" if baud else mavlink_url
-        checks = CheckList()
+        checks = CheckList(title="quadland companion: pre-flight checks")
         resources: list = []
         try:
             started = _prepare(
@@ -137,7 +108,6 @@ def _prepare(
     from quadland.camera import load_camera
     from quadland.errors import QuadlandError
     from quadland.messages import Attitude
-    from quadland.vehicles.cameras import ThreadedCamera, VideoCaptureSource
     from quadland.vehicles.mavlink import MavlinkBackend
     from quadland.vision.strategies import make_detector
 
@@ -152,23 +122,9 @@ def _prepare(
     except QuadlandError as error:
         checks.add("marker" if checks.rows else "camera calibration", False, str(error))
         return None
-    try:
-        source = VideoCaptureSource(
-            camera_spec, model, latency_s=camera_latency, use_file_time=False
-        )
-    except QuadlandError as error:
-        checks.add("camera", False, str(error))
+    camera = check_camera(checks, camera_spec, model, camera_latency, resources)
+    if camera is None:
         return None
-    camera = ThreadedCamera(source)
-    resources.append(camera)
-    deadline = time.monotonic() + CHECK_TIMEOUT_S
-    while camera.alive and not camera.has_frames and time.monotonic() < deadline:
-        time.sleep(0.01)
-    if not camera.has_frames:
-        detail = camera.error or f"no frame within {CHECK_TIMEOUT_S:g} s"
-        checks.add("camera", False, f"camera {camera_spec}: {detail}")
-        return None
-    checks.add("camera", True, f"{camera_spec} delivers {model.width}×{model.height} frames")
     try:
         backend = MavlinkBackend(url, config, model)
     except QuadlandError as error:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from quadland.cli.companion import CHECK_TIMEOUT_S, CheckList
+from quadland.cli.checks import CHECK_TIMEOUT_S, CheckList, check_camera
 from quadland.errors import QuadlandError
 
 #: How long a real flight runs at most, s, when the mission does not end it sooner.
@@ -38,7 +38,6 @@ def fly_vehicle(
     from quadland.operator.script import load_script
     from quadland.pipeline import Pipeline, PipelineConfig
     from quadland.vehicles.base import backend_class
-    from quadland.vehicles.cameras import ThreadedCamera, VideoCaptureSource
 
     checks = CheckList(title=f"quadland fly --vehicle {vehicle}: pre-flight checks")
     resources: list = []
@@ -58,21 +57,9 @@ def fly_vehicle(
             load_yaml_model(pipeline_file, PipelineConfig)
             if pipeline_file is not None else PipelineConfig()
         )  # fmt: skip
-        try:
-            source = VideoCaptureSource(camera_spec, model, use_file_time=False)
-        except QuadlandError as error:
-            checks.add("camera", False, str(error))
-            raise _ChecksFailed from None
-        camera = ThreadedCamera(source)
-        resources.append(camera)
-        deadline = time.monotonic() + CHECK_TIMEOUT_S
-        while camera.alive and not camera.has_frames and time.monotonic() < deadline:
-            time.sleep(0.01)
-        if not camera.has_frames:
-            detail = camera.error or f"no frame within {CHECK_TIMEOUT_S:g} s"
-            checks.add("camera", False, f"camera {camera_spec}: {detail}")
+        camera = check_camera(checks, camera_spec, model, 0.0, resources)
+        if camera is None:
             raise _ChecksFailed
-        checks.add("camera", True, f"{camera_spec} delivers {model.width}×{model.height} frames")
         backend_type = backend_class(vehicle)
         options = {"camera": camera, **({"uri": uri} if uri else {})}
         backend = backend_type(**options)  # type: ignore[arg-type]
