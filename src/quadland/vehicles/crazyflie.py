@@ -43,10 +43,9 @@ from quadland.camera import CameraModel
 from quadland.config import StrictModel
 from quadland.errors import QuadlandError
 from quadland.messages import Attitude, AttitudeThrustCommand, ImuSample
-from quadland.vehicles.base import SensorMessage, VehicleBackend
 from quadland.vehicles.cameras import ThreadedCamera
 from quadland.vehicles.clock import ClockOffset
-from quadland.vehicles.live import LiveInbox
+from quadland.vehicles.live import LiveBackend, LiveInbox
 
 logger = logging.getLogger(__name__)
 
@@ -139,7 +138,7 @@ def attitude_from_log(t: float, data: dict[str, float]) -> Attitude:
     )
 
 
-class CrazyflieBackend(VehicleBackend):
+class CrazyflieBackend(LiveBackend):
     """A Crazyflie at a radio URI (``radio://0/80/2M``), or an already connected cflib object."""
 
     name = "crazyflie"
@@ -292,16 +291,6 @@ class CrazyflieBackend(VehicleBackend):
             self._cf.commander.send_setpoint(*setpoint)
 
     # ---------------------------------------------------------- interface
-    @property
-    def camera(self) -> CameraModel | None:
-        return self._inbox.camera_model
-
-    def now(self) -> float:
-        return self._clock()
-
-    def poll(self, until: float) -> list[SensorMessage]:
-        return self._inbox.poll(until)
-
     def send(self, command: AttitudeThrustCommand) -> None:
         """Make ``command`` the setpoint resent from now on (ignored once landing or stopped)."""
         values = setpoint_values(command, self.config)

@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable
 
 from quadland.camera import CameraModel
-from quadland.vehicles.base import SensorMessage
+from quadland.vehicles.base import SensorMessage, VehicleBackend
 from quadland.vehicles.cameras import ThreadedCamera
 
 
@@ -48,3 +48,23 @@ class LiveInbox:
         self.closed.set()
         if self.camera_reader is not None:
             self.camera_reader.close()
+
+
+class LiveBackend(VehicleBackend):
+    """A backend fed by link threads: messages and camera frames arrive in ``_inbox``.
+
+    Subclasses set ``self._inbox`` (a :class:`LiveInbox`) and ``self._clock``.
+    """
+
+    _inbox: LiveInbox
+    _clock: Callable[[], float]
+
+    @property
+    def camera(self) -> CameraModel | None:
+        return self._inbox.camera_model
+
+    def now(self) -> float:
+        return self._clock()
+
+    def poll(self, until: float) -> list[SensorMessage]:
+        return self._inbox.poll(until)

@@ -59,10 +59,9 @@ from quadland.messages import (
     ImuSample,
     LandmarkFix,
 )
-from quadland.vehicles.base import SensorMessage, VehicleBackend
 from quadland.vehicles.cameras import ThreadedCamera
 from quadland.vehicles.clock import ClockOffset
-from quadland.vehicles.live import LiveInbox
+from quadland.vehicles.live import LiveBackend, LiveInbox
 
 # LANDING_TARGET's position fields are MAVLink 2 extensions: speak MAVLink 2.
 os.environ["MAVLINK20"] = "1"
@@ -153,7 +152,7 @@ def normalized_thrust(thrust_n: float, config: MavlinkConfig) -> float:
 
 
 # ----------------------------------------------------------------- backend
-class MavlinkBackend(VehicleBackend):
+class MavlinkBackend(LiveBackend):
     """An autopilot on a MAVLink link (``udpout:HOST:PORT``, ``udpin:…``, a serial device …)."""
 
     name = "mavlink"
@@ -233,16 +232,6 @@ class MavlinkBackend(VehicleBackend):
             )
 
     # ---------------------------------------------------------- interface
-    @property
-    def camera(self) -> CameraModel | None:
-        return self._inbox.camera_model
-
-    def now(self) -> float:
-        return self._clock()
-
-    def poll(self, until: float) -> list[SensorMessage]:
-        return self._inbox.poll(until)
-
     def send(self, command: AttitudeThrustCommand) -> None:
         """SET_ATTITUDE_TARGET in offboard mode; nothing in companion mode.
 
