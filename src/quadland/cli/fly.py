@@ -9,8 +9,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+
+from quadland.cli.progress import progress_bar
 
 if TYPE_CHECKING:
     from quadland.flight import FlightResult
@@ -67,9 +68,6 @@ def register(app: typer.Typer) -> None:
         loaded, base_dir = load_scenario(scenario)
         if seed is not None:
             loaded = loaded.model_copy(update={"seed": seed})
-        columns = (TextColumn("[progress.description]{task.description}"), BarColumn(),
-                   TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
-                   TimeRemainingColumn())
         log_path = out / f"{loaded.name}.mcap"
         recorder = _open_log(log_path, loaded) if log else None
         recording = (
@@ -79,7 +77,7 @@ def register(app: typer.Typer) -> None:
             if record is not None else None
         )  # fmt: skip
         try:
-            with Progress(*columns, console=console, transient=True) as bar:
+            with progress_bar(console) as bar:
                 task = bar.add_task(f"fly {loaded.name}", total=1)
                 result = fly_scenario(
                     loaded, base_dir, recorder=recorder, recording=recording,

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
+
+from quadland.cli.progress import progress_bar
 
 
 def register(app: typer.Typer) -> None:
@@ -26,13 +27,7 @@ def register(app: typer.Typer) -> None:
         from quadland.cli import console
         from quadland.replay import replay as run_replay
 
-        columns = (
-            TextColumn("[progress.description]{task.description}"),
-            BarColumn(),
-            TextColumn("{task.percentage:>3.0f}%"),
-            TimeElapsedColumn(),
-        )
-        with Progress(*columns, console=console, transient=True) as bar:
+        with progress_bar(console) as bar:
             task = bar.add_task(f"replay {log.name}", total=1)
             result = run_replay(
                 log, progress=lambda done, total: bar.update(task, completed=done, total=total)

@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
+
+from quadland.cli.progress import progress_bar
 
 DEFAULT_SCENARIO = "hover"
 
@@ -44,12 +45,10 @@ def register(app: typer.Typer) -> None:
         simulator = Simulator(loaded, base_dir)
         meta = {"scenario_name": loaded.name, "seed": loaded.seed,
                 "duration_s": loaded.duration_s, "scenario": loaded.model_dump(mode="json")}
-        columns = (TextColumn("[progress.description]{task.description}"), BarColumn(),
-                   TextColumn("{task.percentage:>3.0f}%"), TimeElapsedColumn(),
-                   TimeRemainingColumn())
-        with RecordingWriter(folder, simulator.camera, meta) as writer, Progress(
-            *columns, console=console, transient=True
-        ) as bar:
+        with (
+            RecordingWriter(folder, simulator.camera, meta) as writer,
+            progress_bar(console) as bar,
+        ):
             task = bar.add_task(f"sim {loaded.name}", total=1)
             summary = simulator.run(
                 writer, progress=lambda done, total: bar.update(task, completed=done, total=total)
