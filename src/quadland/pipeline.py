@@ -98,6 +98,10 @@ class PipelineConfig(StrictModel):
         le=2,
         description="Fixed latency of a frame's measurements, s; None: measured wall time.",
     )
+    landing_site_m: Vector3 = Field(
+        (0.0, 0.0, 0.0), description="Where to land in the landmark frame {L}, m."
+    )
+
     @field_validator("ekf", mode="before")
     @classmethod
     def _latency_aware_by_default(cls, value: object) -> object:
@@ -105,10 +109,6 @@ class PipelineConfig(StrictModel):
         if isinstance(value, dict) and "quality" not in value:
             return {**value, "quality": _LATENCY_AWARE_QUALITY.model_dump()}
         return value
-
-    landing_site_m: Vector3 = Field(
-        (0.0, 0.0, 0.0), description="Where to land in the landmark frame {L}, m."
-    )
 
 
 def control_config_for(vehicle: str, base_dir: Path) -> ControlConfig:
