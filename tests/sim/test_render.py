@@ -375,14 +375,15 @@ def test_platform_beyond_the_horizon_leaves_no_mirrored_ghost() -> None:
 
 
 def test_named_marker_design_renders_where_project_points_puts_it() -> None:
-    pupil_apriltags = pytest.importorskip("pupil_apriltags")
+    from quadland.vision.apriltag import shared_detector  # one pupil detector per process
+
     config = {"ground": {"extent_m": 3.0}, "markers": [{"design": "apriltag", "size_m": 0.15}]}
     world = World(WorldConfig.model_validate(config))
     assert world.markers[0].texture.width_m == pytest.approx(0.15)
     camera = vrep_512()
     pose = camera_pose(0.6, 0.1, -0.15, 0.5, np.zeros(3), (0.1, -0.05))
     image = Renderer(camera, world, NOISELESS).render_ideal([pose], 0.0)
-    detections = pupil_apriltags.Detector(families="tag36h11").detect(image)
+    detections = shared_detector(quad_decimate=1.0).detect(image)
     assert len(detections) == 1
     # pupil-apriltags counts pixels from their corner: +0.5 px from OpenCV's centers.
     center = np.asarray(detections[0].center) - 0.5
