@@ -215,11 +215,25 @@ class CameraModel:
     def pixel_rays(self) -> FloatArray:
         """Undistorted normalised coordinates of every pixel center, (H, W, 2).
 
-        NaN outside the lens' valid disc.
+        NaN outside the lens' valid disc. Computed once per lens (the renderer,
+        the detectors and flow all need it, and it costs a few hundred ms) and
+        returned read-only.
         """
-        u, v = np.meshgrid(np.arange(self.width, dtype=float), np.arange(self.height, dtype=float))
-        rays = self.undistort_points(np.column_stack([u.ravel(), v.ravel()]))
-        return rays.reshape(self.height, self.width, 2)
+        key = (self.width, self.height, self.fx, self.fy, self.cx, self.cy, self.distortion)
+        rays = _PIXEL_RAYS.get(key)
+        if rays is None:
+            u, v = np.meshgrid(
+                np.arange(self.width, dtype=float), np.arange(self.height, dtype=float)
+            )
+            rays = self.undistort_points(np.column_stack([u.ravel(), v.ravel()]))
+            rays = rays.reshape(self.height, self.width, 2)
+            rays.setflags(write=False)
+            _PIXEL_RAYS[key] = rays
+        return rays
+
+
+#: pixel_rays() per lens: (width, height, fx, fy, cx, cy, distortion) → (H, W, 2).
+_PIXEL_RAYS: dict[tuple[object, ...], FloatArray] = {}
 
 
 # ------------------------------------------------------------------ profiles

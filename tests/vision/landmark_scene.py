@@ -17,24 +17,6 @@ from quadland.geometry import camera_pose_in_world, euler_to_matrix
 from quadland.markers import marker_image
 from quadland.messages import Attitude
 
-_RAYS: dict[tuple, NDArray[np.float64]] = {}
-
-
-def _rays(camera: CameraModel) -> NDArray[np.float64]:
-    """The camera's ray table, computed once per intrinsics."""
-    key = (
-        camera.width,
-        camera.height,
-        camera.fx,
-        camera.fy,
-        camera.cx,
-        camera.cy,
-        camera.distortion,
-    )
-    if key not in _RAYS:
-        _RAYS[key] = camera.pixel_rays()
-    return _RAYS[key]
-
 
 def ground_texture(rng: np.random.Generator, side: int = 512) -> NDArray[np.uint8]:
     """A smooth random mid-gray texture (blurred noise), values about 90–200."""
@@ -63,7 +45,7 @@ def render_view(
     rotation_wc, center = camera_pose_in_world(
         rotation_wb, position, camera.rotation_body_camera, camera.translation_body_camera
     )
-    rays = _rays(camera)
+    rays = camera.pixel_rays()
     valid = np.isfinite(rays[..., 0])
     directions = np.concatenate([np.nan_to_num(rays), np.ones((*rays.shape[:2], 1))], axis=2)
     world = directions @ rotation_wc.T

@@ -42,24 +42,10 @@ def ground_texture() -> np.ndarray:
     return cv2.normalize(total, None, 10, 245, cv2.NORM_MINMAX).astype(np.uint8)
 
 
-_RAYS: dict[tuple[object, ...], np.ndarray] = {}
-
-
 def camera_rays(camera: CameraModel) -> np.ndarray:
-    """Homogeneous undistorted rays [x, y, 1] of every pixel (cached per lens)."""
-    key = (
-        camera.width,
-        camera.height,
-        camera.fx,
-        camera.fy,
-        camera.cx,
-        camera.cy,
-        camera.distortion,
-    )
-    if key not in _RAYS:
-        rays = camera.pixel_rays()
-        _RAYS[key] = np.dstack([rays, np.ones(rays.shape[:2])])
-    return _RAYS[key]
+    """Homogeneous undistorted rays [x, y, 1] of every pixel."""
+    rays = camera.pixel_rays()
+    return np.dstack([rays, np.ones(rays.shape[:2])])
 
 
 def render_ground(
