@@ -6,7 +6,8 @@ import time
 from pathlib import Path
 
 import typer
-from rich.table import Table
+
+from quadland.cli.output import key_value_table
 
 #: Above this RMS reprojection error (px) a calibration is suspect.
 GOOD_RMS_PX = 1.0
@@ -92,19 +93,18 @@ def register(app: typer.Typer) -> None:
             frames = read_images(images)  # type: ignore[arg-type]
         result = calibrate_images(frames, inner_corners, square, name=name, fit_k3=k3)  # type: ignore[arg-type]
         model = result.camera
-        table = Table(title=f"calibration of {name} ({len(result.used)} views)")
-        table.add_column("")
-        table.add_column("", justify="right")
-        for key, value in (
-            ("size (px)", f"{model.width} × {model.height}"),
-            ("fx, fy (px)", f"{model.fx:.3f}, {model.fy:.3f}"),
-            ("cx, cy (px)", f"{model.cx:.3f}, {model.cy:.3f}"),
-            ("k1 k2 p1 p2 k3", " ".join(f"{c:.6g}" for c in model.distortion)),
-            ("RMS reprojection error (px)", f"{result.rms_px:.3f}"),
-            ("worst view", max(result.view_rms_px.items(), key=lambda kv: kv[1])[0]),
-            ("board not found in", ", ".join(result.rejected) or "-"),
-        ):
-            table.add_row(key, value)
+        table = key_value_table(
+            f"calibration of {name} ({len(result.used)} views)",
+            (
+                ("size (px)", f"{model.width} × {model.height}"),
+                ("fx, fy (px)", f"{model.fx:.3f}, {model.fy:.3f}"),
+                ("cx, cy (px)", f"{model.cx:.3f}, {model.cy:.3f}"),
+                ("k1 k2 p1 p2 k3", " ".join(f"{c:.6g}" for c in model.distortion)),
+                ("RMS reprojection error (px)", f"{result.rms_px:.3f}"),
+                ("worst view", max(result.view_rms_px.items(), key=lambda kv: kv[1])[0]),
+                ("board not found in", ", ".join(result.rejected) or "-"),
+            ),
+        )
         console.print(table)
         if result.rms_px > GOOD_RMS_PX:
             console.print(

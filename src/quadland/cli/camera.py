@@ -5,9 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.table import Table
 
 from quadland.camera import CAMERA_PROFILES, camera_from_profile_or_file, save_camera
+from quadland.cli.output import key_value_table
 
 
 def register(app: typer.Typer) -> None:
@@ -23,20 +23,19 @@ def register(app: typer.Typer) -> None:
         from quadland.cli import console
 
         model = camera_from_profile_or_file(source)
-        table = Table(title=f"camera {model.name}")
-        table.add_column("field")
-        table.add_column("value")
         fold_undistorted, fold_distorted = model.fold_radius
-        for key, value in (
-            ("size (px)", f"{model.width} × {model.height}"),
-            ("fx, fy (px)", f"{model.fx:.3f}, {model.fy:.3f}"),
-            ("cx, cy (px)", f"{model.cx:.3f}, {model.cy:.3f}"),
-            ("k1 k2 p1 p2 k3", " ".join(f"{c:.6g}" for c in model.distortion)),
-            ("lens fold radius (normalised)", f"{fold_undistorted:.3f} → {fold_distorted:.3f}"),
-            ("R_BC rows", str(model.rotation_body_camera.tolist())),
-            ("t_BC (m)", str(model.translation_body_camera.tolist())),
-        ):
-            table.add_row(key, value)
+        table = key_value_table(
+            f"camera {model.name}",
+            (
+                ("size (px)", f"{model.width} × {model.height}"),
+                ("fx, fy (px)", f"{model.fx:.3f}, {model.fy:.3f}"),
+                ("cx, cy (px)", f"{model.cx:.3f}, {model.cy:.3f}"),
+                ("k1 k2 p1 p2 k3", " ".join(f"{c:.6g}" for c in model.distortion)),
+                ("lens fold radius (normalised)", f"{fold_undistorted:.3f} → {fold_distorted:.3f}"),
+                ("R_BC rows", str(model.rotation_body_camera.tolist())),
+                ("t_BC (m)", str(model.translation_body_camera.tolist())),
+            ),
+        )
         console.print(table)
         if out is not None:
             save_camera(model, out)

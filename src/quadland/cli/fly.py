@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from quadland.cli.progress import progress_bar
+from quadland.cli.output import key_value_table, progress_bar
 
 if TYPE_CHECKING:
     from quadland.flight import FlightResult
@@ -118,9 +118,6 @@ def _plot(log_path: Path, folder: Path, console: Console) -> None:
 
 def summary_table(name: str, seed: int, result: FlightResult) -> Table:
     """The end-of-flight summary: landing, estimation, time per state, fixes."""
-    table = Table(title=f"quadland fly {name} (seed {seed})")
-    table.add_column("")
-    table.add_column("", justify="right")
 
     def cm(value: float) -> str:
         return "—" if math.isnan(value) else f"{value * 100:.1f} cm"
@@ -145,6 +142,4 @@ def summary_table(name: str, seed: int, result: FlightResult) -> Table:
     ]  # fmt: skip
     rows += [(f"time in {state}", f"{seconds:.1f} s")
              for state, seconds in result.time_in_state_s.items()]  # fmt: skip
-    for key, value in rows:
-        table.add_row(key, value)
-    return table
+    return key_value_table(f"quadland fly {name} (seed {seed})", rows)

@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.table import Table
+
+from quadland.cli.output import key_value_table
 
 
 def default_report_folder(log: Path) -> Path:
@@ -27,12 +28,7 @@ def register(app: typer.Typer) -> None:
         from quadland.report import summary_rows
 
         report = plot_flight_log(log, out or default_report_folder(log))
-        table = Table(title=f"flight {log.name}", show_header=False)
-        table.add_column("")
-        table.add_column("", justify="right")
-        for label, value in summary_rows(report.summary):
-            table.add_row(label, value)
-        console.print(table)
+        console.print(key_value_table(f"flight {log.name}", summary_rows(report.summary)))
         for note in report.notes:
             console.print(f"[yellow]{note}[/]")
         console.print(f"wrote {report.html} ({len(report.figures)} figures in {report.directory})")

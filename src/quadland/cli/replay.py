@@ -8,9 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import typer
-from rich.table import Table
 
-from quadland.cli.progress import progress_bar
+from quadland.cli.output import key_value_table, progress_bar
 
 
 def register(app: typer.Typer) -> None:
@@ -32,20 +31,19 @@ def register(app: typer.Typer) -> None:
             result = run_replay(
                 log, progress=lambda done, total: bar.update(task, completed=done, total=total)
             )
-        table = Table(title=f"quadland replay {log}")
-        table.add_column("")
-        table.add_column("", justify="right")
         rms = ", ".join("—" if math.isnan(v) else f"{v * 100:.1f} cm" for v in result.truth_rms_m)
-        for key, value in (
-            ("control steps", str(len(result.times))),
-            ("frames", str(result.stats.frames)),
-            ("landmark fixes accepted / rejected",
-             f"{result.stats.fixes_accepted} / {result.stats.fixes_rejected}"),
-            ("flow estimates", str(result.stats.flow_estimates)),
-            ("RMS estimation error vs recorded truth x, y, z", rms),
-            ("final supervisor state", result.states[-1] if result.states else "—"),
-        ):  # fmt: skip
-            table.add_row(key, value)
+        table = key_value_table(
+            f"quadland replay {log}",
+            (
+                ("control steps", str(len(result.times))),
+                ("frames", str(result.stats.frames)),
+                ("landmark fixes accepted / rejected",
+                 f"{result.stats.fixes_accepted} / {result.stats.fixes_rejected}"),
+                ("flow estimates", str(result.stats.flow_estimates)),
+                ("RMS estimation error vs recorded truth x, y, z", rms),
+                ("final supervisor state", result.states[-1] if result.states else "—"),
+            ),
+        )  # fmt: skip
         console.print(table)
         if json_path is not None:
             records = [

@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.table import Table
 
-from quadland.cli.progress import progress_bar
+from quadland.cli.output import key_value_table, progress_bar
 
 DEFAULT_SCENARIO = "hover"
 
@@ -53,16 +52,18 @@ def register(app: typer.Typer) -> None:
             summary = simulator.run(
                 writer, progress=lambda done, total: bar.update(task, completed=done, total=total)
             )
-        table = Table(title=f"quadland sim {loaded.name} (seed {loaded.seed})")
-        table.add_column("")
-        table.add_column("", justify="right")
-        for key, value in (
-            ("simulated time (s)", f"{summary.sim_time_s:.2f}"),
-            ("wall time (s)", f"{summary.wall_time_s:.2f}"),
-            ("real-time factor (with recording)", f"{summary.realtime_factor:.1f}"),
-            ("IMU samples", str(summary.imu_samples)),
-            ("frames exposed / dropped", f"{summary.frames_exposed} / {summary.frames_dropped}"),
-            ("recording", str(folder)),
-        ):
-            table.add_row(key, value)
+        table = key_value_table(
+            f"quadland sim {loaded.name} (seed {loaded.seed})",
+            (
+                ("simulated time (s)", f"{summary.sim_time_s:.2f}"),
+                ("wall time (s)", f"{summary.wall_time_s:.2f}"),
+                ("real-time factor (with recording)", f"{summary.realtime_factor:.1f}"),
+                ("IMU samples", str(summary.imu_samples)),
+                (
+                    "frames exposed / dropped",
+                    f"{summary.frames_exposed} / {summary.frames_dropped}",
+                ),
+                ("recording", str(folder)),
+            ),
+        )
         console.print(table)
