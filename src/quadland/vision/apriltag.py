@@ -25,6 +25,7 @@ an edge costs nothing).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from functools import lru_cache
 
 import cv2
@@ -193,15 +194,7 @@ class AprilTagDetector:
         frame = check_frame(image, self.camera)
         detection = self._detect(frame, t)
         elapsed = (time.perf_counter() - start) * 1e3
-        return LandmarkDetection(
-            detection.t,
-            detection.fix,
-            detection.reason,
-            detection.center_px,
-            detection.corners_px,
-            detection.size_px,
-            elapsed,
-        )
+        return replace(detection, processing_ms=elapsed)
 
     def _refined_corners(self, frame: NDArray[np.uint8], corners: FloatArray) -> FloatArray:
         """Undistorted normalised corners (4, 2) from lines fitted to the black square's edges.

@@ -29,7 +29,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import cv2
@@ -327,16 +327,7 @@ class LandmarkDetector:
             roll, pitch = (attitude.roll, attitude.pitch) if self.uses_imu and attitude else (0, 0)
             result = self._detect(frame, t, float(roll), float(pitch), attitude)
         elapsed = (time.perf_counter() - start) * 1e3
-        return LandmarkDetection(
-            result.t,
-            result.fix,
-            result.reason,
-            result.center_px,
-            result.corners_px,
-            result.size_px,
-            elapsed,
-            self._state.locked,
-        )
+        return replace(result, processing_ms=elapsed, locked=self._state.locked)
 
     # ------------------------------------------------------------ search
     def _detect(
