@@ -9,6 +9,7 @@ from landmark_scene import render_view
 from quadland.camera import crazyflie_fx798t, vrep_512
 from quadland.geometry import camera_pose_in_world, euler_to_matrix, wrap_angle
 from quadland.markers import APRILTAG_BLACK_CELLS, marker_image
+from quadland.messages import Attitude
 from quadland.vision import apriltag
 from quadland.vision.apriltag import (
     CORNER_OFFSET_PX,
@@ -92,8 +93,10 @@ def test_cell_edge_model_lies_on_black_white_boundaries() -> None:
     assert len(points) > 3 * 4 * APRILTAG_BLACK_CELLS
 
 
-def test_cell_edges_halve_the_position_error_of_corners_alone(monkeypatch) -> None:
-    """Far away (1.2–2.2 m, the tag ≈ 30–50 px) four corners fix the tilt poorly."""
+@pytest.fixture(scope="module")
+def far_views() -> list[tuple[np.ndarray, np.ndarray, tuple[float, float, float]]]:
+    """24 noisy, blurred renders 1.2–2.2 m above the tag (≈ 30–50 px): image, position,
+    attitude."""
     camera = crazyflie_fx798t()
     rng = np.random.default_rng(5)
     cases = []
@@ -104,18 +107,70 @@ def test_cell_edges_halve_the_position_error_of_corners_alone(monkeypatch) -> No
         image = render_view(
             camera, "apriltag", SIZE, position, attitude, np.random.default_rng(k), 2.0
         )
-        cases.append((image, position))
+        cases.append((image, position, attitude))
+    return cases
+
+
+def _fix_errors(detector: AprilTagDetector, cases, tilt_noise: float = 0.0):
+    """(errors (N, 4) over x, y, z, yaw; NEES (N,) of each fix against its covariance)."""
+    rng = np.random.default_rng(9)
+    errors, nees = [], []
+    for image, position, (roll, pitch, yaw) in cases:
+        noise = rng.normal(0.0, tilt_noise, 2)
+        measured = Attitude(0.0, roll + noise[0], pitch + noise[1], yaw)
+        fix = detector.process(image, 0.0, measured).fix
+        assert fix is not None
+        error = np.array([*(fix.position - position), wrap_angle(fix.yaw - yaw)])
+        errors.append(error)
+        nees.append(float(error @ np.linalg.solve(fix.covariance, error)))
+    return np.array(errors), np.array(nees)
+
+
+def _horizontal_rms(errors: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(np.square(errors[:, :2]), axis=1))))
+
+
+def test_cell_edges_halve_the_position_error_of_corners_alone(monkeypatch, far_views) -> None:
+    """Far away four corners fix the tilt poorly; every cell edge fixes it better."""
+    camera = crazyflie_fx798t()
 
     def horizontal_rms(rounds: int) -> float:
         monkeypatch.setattr(apriltag, "_REFINE_ROUNDS", rounds)
-        detector = AprilTagDetector(camera, SIZE)
-        errors = []
-        for image, position in cases:
-            fix = detector.process(image, 0.0).fix
-            assert fix is not None
-            errors.append(fix.position[:2] - position[:2])
-        return float(np.sqrt(np.mean(np.sum(np.square(errors), axis=1))))
+        return _horizontal_rms(_fix_errors(AprilTagDetector(camera, SIZE), far_views)[0])
 
     corners_only, refined = horizontal_rms(0), horizontal_rms(2)
     assert refined < 0.65 * corners_only
     assert refined < 0.02
+
+
+@pytest.mark.parametrize("rounds", [0, 2])
+def test_fix_covariance_matches_the_errors_against_truth(monkeypatch, far_views, rounds) -> None:
+    """The covariance propagated from the fit (corners alone, or all cell edges) bounds
+    the real errors: 4-dof NEES near its expectation, no axis overconfident."""
+    monkeypatch.setattr(apriltag, "_REFINE_ROUNDS", rounds)
+    errors, nees = _fix_errors(AprilTagDetector(crazyflie_fx798t(), SIZE), far_views)
+    assert 0.3 < np.mean(nees) < 8.0
+    assert np.mean(nees > 18.5) < 0.1  # χ²(4) 99.9% point
+    assert _horizontal_rms(errors) > 0.002  # the tilt error is really there to be covered
+
+
+def test_apriltag_imu_takes_the_tilt_from_the_imu(far_views) -> None:
+    """With the IMU's roll and pitch (0.1° noise) the horizontal error drops to about h·0.1°,
+    and the covariance says so."""
+    camera = crazyflie_fx798t()
+    tilt_noise = np.deg2rad(0.1)
+    vision_only, _ = _fix_errors(AprilTagDetector(camera, SIZE), far_views)
+    detector = AprilTagDetector(camera, SIZE, strategy="apriltag_imu", tilt_sigma_rad=tilt_noise)
+    with_imu, nees = _fix_errors(detector, far_views, tilt_noise)
+    heights = np.array([position[2] for _, position, _ in far_views])
+    assert _horizontal_rms(with_imu) < 0.5 * _horizontal_rms(vision_only)
+    assert _horizontal_rms(with_imu) < 3.0 * tilt_noise * float(np.sqrt(np.mean(heights**2)))
+    assert np.allclose(with_imu[:, 3], vision_only[:, 3])  # the yaw stays the tag's
+    assert 0.3 < np.mean(nees) < 8.0
+    blind = detector.process(far_views[0][0], 0.0, None)
+    assert blind.fix is None and blind.reason == "strategy needs the IMU attitude"
+
+
+def test_unknown_apriltag_strategy_is_refused() -> None:
+    with pytest.raises(ValueError, match="apriltag_imu"):
+        AprilTagDetector(vrep_512(), SIZE, strategy="modified_h")

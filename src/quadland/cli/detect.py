@@ -75,8 +75,8 @@ def run_detection(
     from quadland.camera import camera_from_profile_or_file
     from quadland.markers import parse_design
     from quadland.messages import Attitude
-    from quadland.vision.landmark import IMU_STRATEGIES, check_frame
-    from quadland.vision.strategies import DEFAULT_STRATEGY, make_detector
+    from quadland.vision.landmark import check_frame
+    from quadland.vision.strategies import DEFAULT_STRATEGY, STRATEGIES_WITH_IMU, make_detector
 
     if not size_m > 0:
         raise QuadlandError(f"--size must be the marker's outer size in metres (> 0), got {size_m}")
@@ -86,10 +86,10 @@ def run_detection(
     detector = make_detector(camera, design, size_m, strategy)
     rows = read_frames_csv(frames_csv)
     has_attitude = all(c in rows[0] for c in ATTITUDE_COLUMNS)
-    if strategy in IMU_STRATEGIES and not has_attitude:
+    if strategy in STRATEGIES_WITH_IMU and not has_attitude:
         raise InputDataError(
             f"{frames_csv}: strategy '{strategy}' needs the IMU attitude; add columns "
-            "roll,pitch,yaw or use --strategy modified_h (design modified_h)"
+            "roll,pitch,yaw or use a strategy without it (--strategy modified_h or apriltag)"
         )
     records: list[dict[str, Any]] = []
     checked_size = False
@@ -97,9 +97,7 @@ def run_detection(
         t = _number(row, "t", frames_csv, line)
         record: dict[str, Any] = {"t": t, "detected": False, "image": row["image"]}
         image_path = frames_csv.parent / row["image"]
-        image = (
-            cv2.imread(str(image_path), cv2.IMREAD_GRAYSCALE) if image_path.is_file() else None
-        )
+        image = cv2.imread(str(image_path), cv2.IMREAD_GRAYSCALE) if image_path.is_file() else None
         if image is None:
             record["reason"] = f"cannot read image {image_path}"
             records.append(record)

@@ -19,7 +19,11 @@ cell side) are projected with the first pose, moved to the sub-pixel edge
 along the predicted image normal, undistorted, and the pose is refined by
 Gauss–Newton on their point-to-line distances (each point's
 residual is its offset along the projected edge normal, so sliding along
-an edge costs nothing).
+an edge costs nothing). The fit's residual spread and Jacobian give the
+pose's covariance, propagated to the fix's (x, y, z, yaw).
+
+Strategy ``apriltag_imu`` keeps the tag's yaw and its center's position in
+the camera but takes roll and pitch from the IMU, as strategies II–IV do.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from numpy.typing import NDArray
 from pupil_apriltags import Detector
 
 from quadland.camera import CameraModel
-from quadland.geometry import FloatArray, matrix_to_euler
+from quadland.geometry import FloatArray, euler_to_matrix, matrix_to_euler, skew
 from quadland.markers import (
     APRILTAG_BLACK_CELLS,
     APRILTAG_FAMILY,
@@ -44,7 +48,6 @@ from quadland.markers import (
 from quadland.messages import Attitude, LandmarkFix
 from quadland.vision.contours import refine_along_normals, sample_rays
 from quadland.vision.landmark import LandmarkDetection, check_frame
-from quadland.vision.landmark_pose import fix_covariance
 
 #: pupil-apriltags' corner offset from OpenCV's pixel-center convention, px.
 CORNER_OFFSET_PX = 0.5
@@ -64,7 +67,15 @@ _MIN_EDGE_FRACTION = 0.5
 #: Gauss–Newton iterations per round and the step (rad, normalised units) that ends them.
 _GAUSS_NEWTON_ITERATIONS = 5
 _GAUSS_NEWTON_TOLERANCE = 1e-7
+#: Edge-point noise below which no fit is trusted, and the noise of corners met by
+#: lines fitted to a side's edge points, px.
+MIN_EDGE_SIGMA_PX = 0.05
+CORNER_SIGMA_PX = 0.1
+#: Common shift of a frame's edges (blur, exposure) that scales the tag, px.
+SCALE_EDGE_SIGMA_PX = 0.05
 STRATEGY = "apriltag"
+IMU_STRATEGY = "apriltag_imu"
+APRILTAG_STRATEGIES = (STRATEGY, IMU_STRATEGY)
 
 
 def tag_object_points(black_side_m: float) -> FloatArray:
@@ -106,36 +117,53 @@ def cell_edge_model(tag_id: int, marker_size_m: float) -> tuple[FloatArray, Floa
     return np.hstack([plane, zeros]), np.hstack([np.concatenate(normals), zeros])
 
 
-def fit_pose_to_edges(
+def _edge_residuals(
     rotation: FloatArray,
     translation: FloatArray,
     points: FloatArray,
     measured: FloatArray,
     normals: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
-    """Gauss–Newton on point-to-line distances: the pose (R, t: {L} → normalised camera)
-    that puts each model point (N, 3) on the image edge through its measured point
-    (N, 2, normalised) with unit normal (N, 2).
+    """Point-to-line residuals (N,) of model points (N, 3) in {L} under the pose
+    (R, t: {L} → normalised camera), and their Jacobian (N, 6) over (ω, δt).
 
-    The residual of a point is n·(π(R·X + t) − m); a step perturbs the rotation on
-    the left (R ← exp(ω̂)·R), whose Jacobian is −[R·X]× at ω = 0.
+    The residual of a point is n·(π(R·X + t) − m) for its measured point m (N, 2,
+    normalised) and edge normal n (N, 2). A step perturbs the rotation on the
+    left (R ← exp(ω̂)·R), whose Jacobian is −[R·X]× at ω = 0.
+    """
+    rotated = points @ rotation.T
+    camera = rotated + translation
+    inverse_depth = 1.0 / camera[:, 2]
+    projected = camera[:, :2] * inverse_depth[:, None]
+    residual = np.einsum("ij,ij->i", projected - measured, normals)
+    # ∂r/∂P = (n_u, n_v, −n·π) / z
+    d_point = (
+        np.column_stack([normals, -np.einsum("ij,ij->i", normals, projected)])
+        * inverse_depth[:, None]
+    )
+    x, y, z = rotated.T
+    a, b, c = d_point.T
+    jacobian = np.column_stack(  # −(d_point·[RX]×) = RX × d_point, then ∂r/∂t = d_point
+        [y * c - z * b, z * a - x * c, x * b - y * a, a, b, c]
+    )
+    return residual, jacobian
+
+
+def fit_pose_to_edges(
+    rotation: FloatArray,
+    translation: FloatArray,
+    points: FloatArray,
+    measured: FloatArray,
+    normals: FloatArray,
+    min_sigma: float = 0.0,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Gauss–Newton on point-to-line distances (see :func:`_edge_residuals`): the pose
+    that puts each model point on the image edge through its measured point, and
+    that pose's 6×6 covariance over (ω, δt) in normalised units, from the
+    residuals' own spread, s²·(JᵀJ)⁻¹ (s at least ``min_sigma``, normalised).
     """
     for _ in range(_GAUSS_NEWTON_ITERATIONS):
-        rotated = points @ rotation.T
-        camera = rotated + translation
-        inverse_depth = 1.0 / camera[:, 2]
-        projected = camera[:, :2] * inverse_depth[:, None]
-        residual = np.einsum("ij,ij->i", projected - measured, normals)
-        # ∂r/∂P = (n_u, n_v, −n·π) / z
-        d_point = (
-            np.column_stack([normals, -np.einsum("ij,ij->i", normals, projected)])
-            * inverse_depth[:, None]
-        )
-        x, y, z = rotated.T
-        a, b, c = d_point.T
-        jacobian = np.column_stack(  # −(d_point·[RX]×) = RX × d_point, then ∂r/∂t = d_point
-            [y * c - z * b, z * a - x * c, x * b - y * a, a, b, c]
-        )
+        residual, jacobian = _edge_residuals(rotation, translation, points, measured, normals)
         try:
             step = np.linalg.solve(jacobian.T @ jacobian, -(jacobian.T @ residual))
         except np.linalg.LinAlgError:
@@ -144,7 +172,19 @@ def fit_pose_to_edges(
         translation = translation + step[3:]
         if np.linalg.norm(step) < _GAUSS_NEWTON_TOLERANCE:
             break
-    return rotation, translation
+    residual, jacobian = _edge_residuals(rotation, translation, points, measured, normals)
+    return rotation, translation, pose_covariance(residual, jacobian, min_sigma)
+
+
+def pose_covariance(residual: FloatArray, jacobian: FloatArray, min_sigma: float) -> FloatArray:
+    """s²·(JᵀJ)⁻¹ over (ω, δt) with s² = Σr²/(N − 6), s at least ``min_sigma``
+    (normalised units); infinite where the pose is not determined."""
+    dof = len(residual) - 6
+    information = jacobian.T @ jacobian
+    if np.linalg.cond(information) > 1e12:
+        return np.full((6, 6), np.inf)
+    variance = float(residual @ residual) / dof if dof > 0 else 0.0
+    return max(variance, min_sigma**2) * np.linalg.inv(information)
 
 
 @lru_cache(maxsize=4)
@@ -160,7 +200,14 @@ def shared_detector(quad_decimate: float = 2.0, threads: int = 1) -> Detector:
 
 class AprilTagDetector:
     """Detects one tag36h11 id and gives the body's pose in {L}; same interface as
-    :class:`~quadland.vision.landmark.LandmarkDetector`."""
+    :class:`~quadland.vision.landmark.LandmarkDetector`.
+
+    ``strategy``: ``"apriltag"`` (6-DoF from the tag alone, as the thesis ran
+    it) or ``"apriltag_imu"``: the tag's yaw and its center's position in the
+    camera, with roll and pitch from the IMU attitude (error σ
+    ``tilt_sigma_rad``), like strategies II–IV; a tag some 40 px across
+    fixes its own tilt several times worse than an autopilot does.
+    """
 
     def __init__(
         self,
@@ -169,15 +216,24 @@ class AprilTagDetector:
         tag_id: int = 0,
         quad_decimate: float = 2.0,
         threads: int = 1,
+        strategy: str = STRATEGY,
+        tilt_sigma_rad: float = 0.01,
     ) -> None:
+        if strategy not in APRILTAG_STRATEGIES:
+            raise ValueError(f"AprilTag strategy must be one of {APRILTAG_STRATEGIES}")
         self.camera = camera
         self.tag_id = int(tag_id)
+        self.strategy = strategy
+        self.uses_imu = strategy == IMU_STRATEGY
+        self.tilt_sigma_rad = float(tilt_sigma_rad)
         self.black_side_m = size_m * APRILTAG_BLACK_CELLS / APRILTAG_TOTAL_CELLS
         self._object_points = tag_object_points(self.black_side_m)
         self._edge_points, self._edge_normals = cell_edge_model(self.tag_id, size_m)
         self._cell_m = size_m / APRILTAG_TOTAL_CELLS
         self._detector = shared_detector(quad_decimate, threads)
         self._rays = camera.pixel_rays().astype(np.float32)
+        focal_px = float(np.sqrt(camera.fx * camera.fy))
+        self._min_sigma = MIN_EDGE_SIGMA_PX / focal_px
 
     def reset(self) -> None:
         """No track is kept; present for the common detector interface."""
@@ -189,10 +245,14 @@ class AprilTagDetector:
     def process(
         self, image: NDArray[np.uint8], t: float, attitude: Attitude | None = None
     ) -> LandmarkDetection:
-        """Detect the tag in one frame (sensed at t, s); ``attitude`` is not used."""
+        """Detect the tag in one frame (sensed at t, s); ``attitude`` (the IMU's
+        at t) is used by ``apriltag_imu`` only."""
         start = time.perf_counter()
         frame = check_frame(image, self.camera)
-        detection = self._detect(frame, t)
+        if self.uses_imu and attitude is None:
+            detection = LandmarkDetection(t, None, "strategy needs the IMU attitude")
+        else:
+            detection = self._detect(frame, t, attitude)
         elapsed = (time.perf_counter() - start) * 1e3
         return replace(detection, processing_ms=elapsed)
 
@@ -232,9 +292,11 @@ class AprilTagDetector:
 
     def _refine_on_cell_edges(
         self, frame: NDArray[np.uint8], rvec: FloatArray, tvec: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
+    ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
         """The PnP pose (rvec, tvec of {L} in the normalised camera) refined on every
-        black/white cell boundary; the given pose where too few edges are found."""
+        black/white cell boundary, with its covariance (see :func:`fit_pose_to_edges`);
+        the given pose and None where too few edges are found."""
+        covariance = None
         offset = 0.25 * self._cell_m * self._edge_normals
         count = len(self._edge_points)
         model = np.concatenate(
@@ -264,15 +326,36 @@ class AprilTagDetector:
                 break
             predicted = (normalized[count : 2 * count] - normalized[2 * count :])[usable]
             normals = predicted / np.linalg.norm(predicted, axis=1, keepdims=True)
-            rotation, translation = fit_pose_to_edges(
-                rotation, tvec, self._edge_points[usable][found], measured[found], normals[found]
+            rotation, translation, fitted_covariance = fit_pose_to_edges(
+                rotation,
+                tvec,
+                self._edge_points[usable][found],
+                measured[found],
+                normals[found],
+                self._min_sigma,
             )
             if not (np.all(np.isfinite(rotation)) and np.all(np.isfinite(translation))):
                 break
             rvec, tvec = cv2.Rodrigues(rotation)[0].ravel(), translation
-        return rvec, tvec
+            # The points on one cell side share that edge's blur and noise: count
+            # them as one measurement, not len(_CELL_EDGE_FRACTIONS).
+            covariance = fitted_covariance * len(_CELL_EDGE_FRACTIONS)
+        return rvec, tvec, covariance
 
-    def _detect(self, frame: NDArray[np.uint8], t: float) -> LandmarkDetection:
+    def _corner_covariance(
+        self, rotation_cl: FloatArray, tvec: FloatArray, normalized: FloatArray
+    ) -> FloatArray:
+        """Pose covariance (ω, δt) from the four corners alone (each two line residuals)."""
+        points = np.repeat(self._object_points, 2, axis=0)
+        measured = np.repeat(normalized[list(_IPPE_ORDER)], 2, axis=0)
+        normals = np.tile([[1.0, 0.0], [0.0, 1.0]], (4, 1))
+        residual, jacobian = _edge_residuals(rotation_cl, tvec, points, measured, normals)
+        sigma = CORNER_SIGMA_PX / float(np.sqrt(self.camera.fx * self.camera.fy))
+        return pose_covariance(residual, jacobian, sigma)
+
+    def _detect(
+        self, frame: NDArray[np.uint8], t: float, attitude: Attitude | None
+    ) -> LandmarkDetection:
         tags = [d for d in self._detector.detect(frame) if d.tag_id == self.tag_id]
         if not tags:
             return LandmarkDetection(t, None, "no tag")
@@ -292,17 +375,20 @@ class AprilTagDetector:
         )
         if not ok:
             return LandmarkDetection(t, None, "PnP failed")
-        rvec, tvec = self._refine_on_cell_edges(frame, rvec.ravel(), tvec.ravel())
+        rvec, tvec, pose_cov = self._refine_on_cell_edges(frame, rvec.ravel(), tvec.ravel())
         rotation_cl, _ = cv2.Rodrigues(rvec)
-        rotation_lc = rotation_cl.T
-        camera_l = -rotation_lc @ tvec.ravel()
-        rotation_lb = rotation_lc @ self.camera.rotation_body_camera.T
-        position = camera_l - rotation_lb @ self.camera.translation_body_camera
-        _, _, yaw = matrix_to_euler(rotation_lb)
+        if pose_cov is None:
+            pose_cov = self._corner_covariance(rotation_cl, tvec, normalized)
+        position, yaw, covariance = self._body_pose(rotation_cl.T, tvec, pose_cov, attitude)
+        if not np.all(np.isfinite(covariance)):
+            return LandmarkDetection(t, None, "tag pose not determined")
         side_px = float(np.mean(np.linalg.norm(corners - np.roll(corners, 1, axis=0), axis=1)))
-        height = float(camera_l[2])
-        covariance = fix_covariance(abs(height), side_px * np.sqrt(2.0), 1.0, tilt_sigma_rad=0.0)
-        fix = LandmarkFix(t=t, position=position, yaw=yaw, covariance=covariance, strategy=STRATEGY)
+        # Blur shifts every edge of a frame alike, which the residuals cannot see: the
+        # tag's scale, hence its distance, carries that error on top.
+        covariance[2, 2] += (float(tvec[2]) * SCALE_EDGE_SIGMA_PX / side_px) ** 2
+        fix = LandmarkFix(
+            t=t, position=position, yaw=yaw, covariance=covariance, strategy=self.strategy
+        )
         return LandmarkDetection(
             t,
             fix,
@@ -311,3 +397,46 @@ class AprilTagDetector:
             corners,
             side_px * np.sqrt(2.0),
         )
+
+    def _body_pose(
+        self,
+        rotation_lc: FloatArray,
+        tvec: FloatArray,
+        pose_cov: FloatArray,
+        attitude: Attitude | None,
+    ) -> tuple[FloatArray, float, FloatArray]:
+        """Body position (m) and yaw (rad) in {L} and their 4×4 covariance, from the
+        tag's pose in the camera (R_LC, t = {L}'s origin in {C}) and its covariance.
+
+        The pose perturbation (ω, δt) moves the body by −R_LC·([t + ℓ]×·ω + δt)
+        (ℓ = R_CB·t_BC, the lever arm in {C}) and its yaw by −g·R_LC·ω with
+        g = (tan θ cos ψ, tan θ sin ψ, 1), the ZYX yaw's rate per {L} rotation.
+        With the IMU, the tilt is the IMU's: p = −R_LB·q, q = R_BC·t + t_BC; a
+        tilt error φ in {L} moves it by −[p]×·φ.
+        """
+        lever_c = self.camera.rotation_body_camera.T @ self.camera.translation_body_camera
+        rotation_lb = rotation_lc @ self.camera.rotation_body_camera.T
+        _, pitch, yaw = matrix_to_euler(rotation_lb)
+        yaw_rate = np.array([np.tan(pitch) * np.cos(yaw), np.tan(pitch) * np.sin(yaw), 1.0])
+        yaw_jacobian = -yaw_rate @ rotation_lc
+        yaw_variance = float(yaw_jacobian @ pose_cov[:3, :3] @ yaw_jacobian)
+        covariance = np.empty((4, 4))
+        if attitude is not None and self.uses_imu:
+            rotation_lb = euler_to_matrix(float(attitude.roll), float(attitude.pitch), yaw)
+            rotation_lc = rotation_lb @ self.camera.rotation_body_camera
+            position = -rotation_lb @ (
+                self.camera.rotation_body_camera @ tvec + self.camera.translation_body_camera
+            )
+            tilt_yaw = -skew(position)
+            angles = np.diag([self.tilt_sigma_rad**2, self.tilt_sigma_rad**2, yaw_variance])
+            covariance[:3, :3] = (
+                rotation_lc @ pose_cov[3:, 3:] @ rotation_lc.T + tilt_yaw @ angles @ tilt_yaw.T
+            )
+            covariance[:3, 3] = covariance[3, :3] = tilt_yaw[:, 2] * yaw_variance
+        else:
+            position = -rotation_lc @ (tvec + lever_c)
+            jacobian = -rotation_lc @ np.hstack([skew(tvec + lever_c), np.eye(3)])
+            covariance[:3, :3] = jacobian @ pose_cov @ jacobian.T
+            covariance[:3, 3] = covariance[3, :3] = jacobian @ pose_cov[:, :3] @ yaw_jacobian
+        covariance[3, 3] = yaw_variance
+        return position, yaw, covariance

@@ -12,21 +12,29 @@ from quadland.errors import QuadlandError
 from quadland.markers import parse_design
 from quadland.messages import Attitude
 from quadland.vision.landmark import (
+    IMU_STRATEGIES,
     STRATEGY_DESIGNS,
     LandmarkConfig,
     LandmarkDetection,
     LandmarkDetector,
 )
 
-#: Every strategy name → the design it needs (Table 5's rows, plus nested).
-STRATEGIES: dict[str, str] = {**STRATEGY_DESIGNS, "apriltag": "apriltag"}
-#: The strategy used by default for each design.
+#: Every strategy name → the design it needs (Table 5's rows, plus nested and
+#: AprilTag with the IMU's tilt).
+STRATEGIES: dict[str, str] = {
+    **STRATEGY_DESIGNS,
+    "apriltag": "apriltag",
+    "apriltag_imu": "apriltag",
+}
+#: Strategies that need the IMU attitude with every frame.
+STRATEGIES_WITH_IMU: frozenset[str] = IMU_STRATEGIES | {"apriltag_imu"}
+#: The strategy used by default for each design: the IMU-aided one.
 DEFAULT_STRATEGY: dict[str, str] = {
     "modified_h": "modified_h_imu",
     "circle": "circle_imu",
     "proposed": "proposed_imu",
     "nested": "nested_imu",
-    "apriltag": "apriltag",
+    "apriltag": "apriltag_imu",
 }
 
 
@@ -59,11 +67,13 @@ def make_detector(
             f"strategy '{strategy}' works with the '{STRATEGIES[strategy]}' design, "
             f"not '{spec.name}'"
         )
-    if strategy == "apriltag":
+    base = config or LandmarkConfig()
+    if spec.name == "apriltag":
         from quadland.vision.apriltag import AprilTagDetector
 
-        return AprilTagDetector(camera, size_m, spec.tag_id)
-    base = config or LandmarkConfig()
+        return AprilTagDetector(
+            camera, size_m, spec.tag_id, strategy=strategy, tilt_sigma_rad=base.tilt_sigma_rad
+        )
     return LandmarkDetector(
         camera, base.model_copy(update={"strategy": strategy, "size_m": size_m})
     )
