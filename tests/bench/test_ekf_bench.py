@@ -95,9 +95,11 @@ def test_variants_change_only_the_landmark_fixes():
     assert all(0.5 <= offset <= 2.0 for offset in offsets)
 
 
-def test_rendered_perception_gives_late_fixes_and_flow_near_the_truth():
+@pytest.mark.parametrize("strategy", ["proposed_imu", "apriltag_imu"])
+def test_rendered_perception_gives_late_fixes_and_flow_near_the_truth(strategy: str):
     truth, imu = simulate_imu(SquareLapTrajectory(), np.random.default_rng(0), duration=1.5)
-    measurements = RenderedPerception().measurements(truth, imu, np.random.default_rng(1))
+    source = RenderedPerception(strategy=strategy)
+    measurements = source.measurements(truth, imu, np.random.default_rng(1))
     fixes = [m for m in measurements if isinstance(m.message, LandmarkFix)]
     flows = [m for m in measurements if isinstance(m.message, FlowVelocity)]
     assert len(fixes) >= 10 and len(flows) >= 35  # 10 Hz tags, 30 Hz flow from frame 2
@@ -123,5 +125,9 @@ def test_suite_result_names_goals_and_mode():
     result = run(seed=0)
     assert set(result.metrics) >= DESIGN_EKF_METRICS
     assert set(result.goals) <= set(result.metrics)
-    assert "synthetic sensors" in result.notes["mode"]
+    assert "rendered perception" in result.notes["mode"]
+    # The issue's goals, on the flow and landmark modules' own measurements.
+    assert max(result.metrics[f"rms_{axis}_m"] for axis in "xyz") <= 0.03
+    assert result.metrics["inside_3sigma"] >= 0.95
+    assert result.metrics["false_fixes.rejected_fraction"] == 1.0
     assert result.reference == {"rms_x_m": 0.03, "rms_y_m": 0.001, "rms_z_m": 0.02}

@@ -1,21 +1,22 @@
 """``quadland bench ekf``: the thesis' §6.2.1.3 EKF run (Fig. 25) and its stress variants.
 
-The vehicle starts over the AprilTag at the origin, flies out to a square
+The vehicle starts over the landmark at the origin, flies out to a square
 around it at 0.3 m/s (1 m height, corners at (±1, ±1) m), rotating 90°
-between every two corners, loses the tag away from the origin, flies one
-lap on IMU and optical flow, and re-acquires the tag on the way back.
+between every two corners, loses the landmark away from the origin, flies
+one lap on IMU and optical flow, and re-acquires it on the way back.
 
 Two layers:
 
 * the **trajectory and the IMU** (:class:`SquareLapTrajectory`, the
   simulator's :class:`~quadland.sim.imu.Imu`: noise, bias, attitude error);
-* a pluggable **measurement source** (:class:`MeasurementSource`). The one
-  here, :class:`SyntheticSensors`, makes landmark fixes and flow from the
-  truth plus noise at the rates, view limits and processing delays of the
-  real modules ("synthetic sensors" mode). A source running the landmark
-  and flow modules on rendered frames plugs in the same way.
+* a pluggable **measurement source** (:class:`MeasurementSource`). The
+  default run uses :class:`RenderedPerception`: the simulator renders the
+  flight and the flow and landmark modules run on its frames, their
+  measured processing time counted as latency. :class:`SyntheticSensors`
+  (truth plus noise at the modules' rates, view limits and delays) checks
+  the filter alone, in ``full``.
 
-Variants on the same noise draws: zero and 150 ms landmark latency, and 5%
+Variants on the same measurements: zero and 150 ms landmark latency, and 5%
 of the landmark fixes replaced by false fixes 0.5–2 m away.
 """
 
@@ -44,7 +45,8 @@ from quadland.sim.trajectories import angular_velocity_body
 from quadland.sim.world import GroundConfig, MarkerConfig, World, WorldConfig
 from quadland.vision.apriltag import AprilTagDetector
 from quadland.vision.flow import FlowEstimator
-from quadland.vision.landmark import STRATEGY_DESIGNS, LandmarkConfig, LandmarkDetector
+from quadland.vision.landmark import LandmarkConfig, LandmarkDetector
+from quadland.vision.strategies import STRATEGIES
 
 GRAVITY = 9.81
 IMU_RATE_HZ = 500.0
@@ -307,13 +309,14 @@ class RenderedPerception:
     the interval's middle).
     """
 
-    strategy: str = "apriltag"
+    strategy: str = "proposed_imu"
     camera: CameraModel = field(default_factory=vrep_512)
     marker_size: float = 0.08
     frame_rate_hz: float = 30.0
     exposure_s: float = 0.01
     fix_every: int = 3
     transfer_delay: float = 0.02
+    tilt_sigma_rad: float = ImuConfig().roll_pitch_noise_std
 
     @property
     def name(self) -> str:
@@ -321,10 +324,21 @@ class RenderedPerception:
 
     def _detector(self) -> tuple[AprilTagDetector | LandmarkDetector, str]:
         """The landmark detector and the marker design it looks for."""
-        if self.strategy == "apriltag":
-            return AprilTagDetector(self.camera, self.marker_size, quad_decimate=1.0), "apriltag"
-        config = LandmarkConfig(strategy=self.strategy, size_m=self.marker_size)
-        return LandmarkDetector(self.camera, config), STRATEGY_DESIGNS[self.strategy]
+        design = STRATEGIES[self.strategy]
+        if design == "apriltag":
+            # Full resolution: the 0.08 m tag is some 30 px across at 1 m.
+            detector = AprilTagDetector(
+                self.camera,
+                self.marker_size,
+                quad_decimate=1.0,
+                strategy=self.strategy,
+                tilt_sigma_rad=self.tilt_sigma_rad,
+            )
+            return detector, design
+        config = LandmarkConfig(
+            strategy=self.strategy, size_m=self.marker_size, tilt_sigma_rad=self.tilt_sigma_rad
+        )
+        return LandmarkDetector(self.camera, config), design
 
     def measurements(
         self, truth: Sequence[GroundTruth], imu: ImuStream, rng: np.random.Generator
@@ -513,19 +527,13 @@ def simulate_imu(
     return truth, readings
 
 
-#: Figures of the rendered-perception runs that ``full`` adds, as ``perception.<strategy>.<name>``.
-PERCEPTION_METRICS = (
-    "rms_x_m",
-    "rms_y_m",
-    "rms_z_m",
-    "inside_3sigma",
-    "nees_mean",
-    "out_of_view.max_error_m",
-    "fixes.error_rms_m",
-    "fixes.rejected_fraction",
-)
-#: The landmark strategies of those runs: the thesis' AprilTag, and the proposed marker.
-PERCEPTION_STRATEGIES = ("apriltag", "proposed_imu")
+#: The landmark of the default run: the proposed marker (strategy IV).
+PRIMARY_STRATEGY = "proposed_imu"
+#: What ``full`` adds, each as ``<strategy>.<metric>``: the AprilTag the thesis flew,
+#: with the IMU's tilt and alone.
+FULL_STRATEGIES = ("apriltag_imu", "apriltag")
+#: Seeds averaged by ``full``'s synthetic-sensor runs (``synthetic.<metric>``).
+SYNTHETIC_SEEDS = 5
 #: FlowEstimator reports σ of v/d about 2× below its error on these renders (measured:
 #: 0.0023–0.003 1/s horizontal against 0.0013 reported) and its errors are not white
 #: (lag-1 correlation −0.4); with its covariance scaled by 9 the filter's position stays
@@ -534,50 +542,59 @@ PERCEPTION_FLOW_COVARIANCE_SCALE = 9.0
 
 
 def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
-    """The §6.2.1.3 run and its variants with synthetic sensors.
+    """The §6.2.1.3 run with the perception modules on rendered frames, and its variants.
 
-    ``full`` averages five seeds and adds the runs with the perception
-    modules on rendered frames (``perception.*``, about a minute each).
+    The default run flies over the proposed marker (about 40 s); ``full`` adds
+    the AprilTag runs and the synthetic-sensor runs over five seeds.
     """
-    seeds = list(range(seed, seed + (5 if full else 1)))
-    steps = len(seeds) + (len(PERCEPTION_STRATEGIES) if full else 0)
-    per_seed = []
-    for done, one_seed in enumerate(seeds):
-        per_seed.append(run_variants(one_seed, SyntheticSensors(), SquareLapTrajectory()))
-        if progress is not None:
-            progress(done + 1, steps)
-    metrics = {name: float(np.mean([m[name] for m in per_seed])) for name in per_seed[0]}
-    metrics["out_of_view.max_error_m"] = max(m["out_of_view.max_error_m"] for m in per_seed)
+    steps = 1 + (len(FULL_STRATEGIES) + SYNTHETIC_SEEDS if full else 0)
+    config = bench_ekf_config().model_copy(
+        update={"flow_covariance_scale": PERCEPTION_FLOW_COVARIANCE_SCALE}
+    )
+    trajectory = SquareLapTrajectory()
+    metrics = run_variants(seed, RenderedPerception(strategy=PRIMARY_STRATEGY), trajectory, config)
+    done = 1
+    if progress is not None:
+        progress(done, steps)
     notes = {
-        "mode": "synthetic sensors: landmark fixes and v/d flow from truth + noise at the "
-        "modules' rates, view limits and delays; IMU and attitude from quadland.sim.imu",
-        "run": "square of side 2 m around the tag at 1 m height, 0.3 m/s, 90° of yaw per "
-        "side; tag 0.08 m seen by the V-REP 512 px camera only near the origin",
+        "mode": f"rendered perception: FlowEstimator on every frame (30 Hz, v/d, the height "
+        f"left to the filter) and the {PRIMARY_STRATEGY} landmark detector on every third, "
+        "late by their measured processing time + 20 ms; IMU and attitude from quadland.sim.imu",
+        "run": "square of side 2 m around the 0.08 m marker at 1 m height, 0.3 m/s, 90° of "
+        "yaw per side, seen by the V-REP 512 px camera (10 ms exposure) only near the origin",
         "statistics": "errors of the real-time estimate at 50 Hz after initialisation; "
         "inside_3sigma: all three axes within 3σ; nees_mean: position NEES (3 dof, "
         "ideal 3); rms ratios on the 3-D RMS with the same noise draws; fixes.*: the "
         "landmark fixes' own error and the share the gate turned down",
-        "seeds": ", ".join(str(s) for s in seeds),
+        "flow_covariance": f"the flow's reported covariance is scaled by "
+        f"{PERCEPTION_FLOW_COVARIANCE_SCALE:g}: its σ is about 2× below its error on these "
+        "frames, and the errors are not white",
+        "seed": str(seed),
     }
     if full:
-        perception_config = bench_ekf_config().model_copy(
-            update={"flow_covariance_scale": PERCEPTION_FLOW_COVARIANCE_SCALE}
-        )
-        for done, strategy in enumerate(PERCEPTION_STRATEGIES):
+        for strategy in FULL_STRATEGIES:
             source = RenderedPerception(strategy=strategy)
-            figures = run_variants(seed, source, SquareLapTrajectory(), perception_config)
-            metrics.update(
-                {f"perception.{strategy}.{name}": figures[name] for name in PERCEPTION_METRICS}
-            )
+            figures = run_variants(seed, source, trajectory, config)
+            metrics.update({f"{strategy}.{name}": value for name, value in figures.items()})
+            done += 1
             if progress is not None:
-                progress(len(seeds) + done + 1, steps)
-        notes["perception"] = (
-            "perception.<strategy>.*: the same run (seed "
-            f"{seed}) with FlowEstimator and the landmark detector on rendered frames, "
-            "0.08 m marker; their figures include the modules' own errors. The flow's "
-            f"reported covariance is scaled by {PERCEPTION_FLOW_COVARIANCE_SCALE:g}: its σ is "
-            "about 2× below the error measured against the truth on these frames, and the "
-            "errors are not white"
+                progress(done, steps)
+        per_seed = []
+        for one_seed in range(seed, seed + SYNTHETIC_SEEDS):
+            per_seed.append(run_variants(one_seed, SyntheticSensors(), trajectory))
+            done += 1
+            if progress is not None:
+                progress(done, steps)
+        for name in per_seed[0]:
+            values = [m[name] for m in per_seed]
+            worst = name == "out_of_view.max_error_m"
+            metrics[f"synthetic.{name}"] = float(np.max(values) if worst else np.mean(values))
+        notes["full"] = (
+            f"{', '.join(FULL_STRATEGIES)}.*: the same run over an AprilTag (0.08 m, full "
+            "resolution), with the IMU's roll and pitch and alone; synthetic.*: landmark "
+            "fixes and flow from truth + noise at the modules' rates, view limits and "
+            f"delays, mean over seeds {seed}–{seed + SYNTHETIC_SEEDS - 1} (worst "
+            "out-of-view error)"
         )
     return BenchResult(
         suite="ekf",
