@@ -19,6 +19,8 @@ in-plane part of R_BC_DOWNWARDᵀ) undo the image's mirror, so a pad point p
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 from numpy.typing import NDArray
@@ -39,12 +41,14 @@ _LEVEL_MIRROR: FloatArray = R_BC_DOWNWARD.T[:2, :2].copy()
 
 def contour_normals(points: FloatArray) -> FloatArray:
     """Unit normals (N, 2) of a closed contour (N, 2) from central differences."""
-    count = len(points)
-    index = np.arange(count)
-    tangent = points[(index + _TANGENT_SPAN) % count] - points[index - _TANGENT_SPAN]
-    length = np.sqrt(np.einsum("ij,ij->i", tangent, tangent))[:, None]
-    tangent = tangent / np.where(length > 0, length, 1.0)
-    return np.column_stack([-tangent[:, 1], tangent[:, 0]])
+    span = _TANGENT_SPAN
+    wrapped = np.concatenate([points[-span:], points, points[:span]])
+    tangent = wrapped[2 * span :] - wrapped[: -2 * span]
+    length = np.sqrt(np.einsum("ij,ij->i", tangent, tangent))
+    length[length == 0] = 1.0
+    normals = tangent[:, ::-1] / length[:, None]
+    normals[:, 0] *= -1.0
+    return normals
 
 
 def refine_edges(
@@ -108,36 +112,71 @@ def median(values: FloatArray) -> float:
     return float(0.5 * (low + high))
 
 
+@lru_cache(maxsize=8)
+def _profile_layout(
+    reach_px: float,
+) -> tuple[FloatArray, FloatArray, NDArray[np.uint8], FloatArray]:
+    """How profiles of ``reach_px`` are sampled and searched.
+
+    Returns the sample offsets along the normal (S,), px; the (2S, 4) matrix taking
+    a point and its normal (x, y, nx, ny) to its samples' x (first S) and y; per
+    gap between samples a rank (S − 1,), unique and largest nearest the profile's
+    center (of two gaps as near, the first); and the gap index of each rank.
+    """
+    offsets = np.arange(-reach_px, reach_px + 1e-9, _PROFILE_STEP_PX)
+    count = len(offsets)
+    sampling = np.zeros((2 * count, 4))
+    sampling[:count, 0] = sampling[count:, 1] = 1.0
+    sampling[:count, 2] = sampling[count:, 3] = offsets
+    gaps = np.arange(count - 1)
+    distance = np.abs(gaps + 0.5 - (count - 1) / 2.0)
+    rank = (2 * np.rint(distance.max() - distance) + 1 + (gaps < (count - 1) / 2.0)).astype(
+        np.uint8
+    )
+    gap_of_rank = np.zeros(rank.max() + 1)
+    gap_of_rank[rank] = gaps
+    for table in (offsets, sampling, rank, gap_of_rank):
+        table.setflags(write=False)
+    return offsets, sampling, rank, gap_of_rank
+
+
 def _crossings(
     gray: NDArray[np.uint8], points: FloatArray, normals: FloatArray, reach_px: float
 ) -> tuple[FloatArray, FloatArray]:
     """Edge points moved to their mid-level crossing, and each edge's width (px; NaN
-    where no edge with enough contrast was found and the point was kept)."""
-    offsets = np.arange(-reach_px, reach_px + 1e-9, _PROFILE_STEP_PX)
-    map_x = (points[:, 0:1] + offsets * normals[:, 0:1]).astype(np.float32)
-    map_y = (points[:, 1:2] + offsets * normals[:, 1:2]).astype(np.float32)
+    where no edge with enough contrast was found and the point was kept).
+
+    Profiles are laid out one sample per row, one point per column (S, N): every
+    step is then a whole-row operation, not a short loop per point.
+    """
+    offsets, sampling, rank, gap_of_rank = _profile_layout(float(reach_px))
+    count = len(offsets)
+    maps = (sampling @ np.hstack([points, normals]).T).astype(np.float32)
     profile = cv2.remap(
-        gray, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )  # uint8 gray levels (N, samples)
-    low = profile.min(axis=1).astype(np.float64)
-    high = profile.max(axis=1).astype(np.float64)
-    contrast = high - low
+        gray,
+        maps[:count],
+        maps[count:],
+        interpolation=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    ).astype(np.int16)  # gray levels (S, N)
+    low = profile.min(axis=0)
+    high = profile.max(axis=0)
+    # At or above the mid level (low + high)/2, in integers.
+    above = 2 * profile >= low + high
+    crossing = above[1:] != above[:-1]
+    # The crossing nearest the center of the profile (0: none).
+    best = (crossing * rank[:, None]).max(axis=0)
+    index = gap_of_rank[best].astype(np.intp)
+    columns = np.arange(points.shape[0])
+    contrast = (high - low).astype(np.float64)
+    found = (best > 0) & (contrast >= _MIN_CONTRAST)
+    before = profile[index, columns]
+    step = (profile[index + 1, columns] - before).astype(np.float64)
     level = 0.5 * (low + high)
-    above = profile >= level[:, None]
-    crossing = above[:, 1:] != above[:, :-1]
-    # Crossing nearest the center of the profile.
-    center = (len(offsets) - 1) / 2.0
-    distance = np.abs(np.arange(len(offsets) - 1) + 0.5 - center)
-    score = np.where(crossing, distance, np.inf)
-    index = np.argmin(score, axis=1)
-    rows = np.arange(points.shape[0])
-    found = np.isfinite(score[rows, index]) & (contrast >= _MIN_CONTRAST)
-    before = profile[rows, index].astype(np.float64)
-    step = profile[rows, index + 1] - before
-    fraction = np.where(np.abs(step) > 1e-9, (level - before) / np.where(step == 0, 1, step), 0.5)
-    shift = offsets[index] + np.clip(fraction, 0.0, 1.0) * _PROFILE_STEP_PX
+    fraction = np.where(step != 0, (level - before) / np.where(step == 0, 1.0, step), 0.5)
+    shift = offsets[index] + np.minimum(np.maximum(fraction, 0.0), 1.0) * _PROFILE_STEP_PX
     refined = points + np.where(found, shift, 0.0)[:, None] * normals
-    slope = np.abs(np.diff(profile.astype(np.int16), axis=1)).max(axis=1) / _PROFILE_STEP_PX
+    slope = np.abs(profile[1:] - profile[:-1]).max(axis=0) / _PROFILE_STEP_PX
     widths = np.where(found, contrast / np.maximum(slope, 1e-9), np.nan)
     return refined, widths
 
@@ -157,11 +196,9 @@ def to_level(normalized: FloatArray, rotation_level_camera: FloatArray) -> Float
 
     Rays that point above the level camera's horizon give NaN.
     """
-    rays = np.column_stack([normalized, np.ones(len(normalized))]) @ rotation_level_camera.T
-    with np.errstate(divide="ignore", invalid="ignore"):
-        level = rays[:, :2] / rays[:, 2:3]
-    level[rays[:, 2] <= 1e-9] = np.nan
-    return level
+    rays = normalized @ rotation_level_camera[:, :2].T + rotation_level_camera[:, 2]
+    depth = rays[:, 2:3]
+    return np.divide(rays[:, :2], depth, out=np.full_like(rays[:, :2], np.nan), where=depth > 1e-9)
 
 
 def sample_rays(rays: NDArray[np.float32], pixels: FloatArray) -> FloatArray:

@@ -212,7 +212,8 @@ class _Window:
 
     def to_frame(self, points: FloatArray) -> FloatArray:
         """Window pixel coordinates (N, 2) → frame pixel coordinates (pixel centers)."""
-        return (np.asarray(points, dtype=float) + 0.5) * self.scale - 0.5 + [self.x0, self.y0]
+        shift = 0.5 * (self.scale - 1)
+        return np.asarray(points, dtype=float) * self.scale + (self.x0 + shift, self.y0 + shift)
 
 
 @dataclass
@@ -232,16 +233,23 @@ _MIN_VERIFIED_FRACTION = 0.8
 
 
 def _normalized_correlation(a: NDArray, b: NDArray) -> float:
-    a = a.astype(np.float64) - a.mean()
-    b = b.astype(np.float64) - b.mean()
-    denominator = np.sqrt(np.dot(a, a) * np.dot(b, b))
-    return float(np.dot(a, b) / denominator) if denominator > 0 else 0.0
+    """Pearson correlation of two gray-level vectors, 0 if either is constant.
+
+    From sums, which for integer gray levels are exact in float64.
+    """
+    a = a.astype(np.float64)
+    b = b.astype(np.float64)
+    count, sum_a, sum_b = len(a), a.sum(), b.sum()
+    variances = (count * np.dot(a, a) - sum_a * sum_a) * (count * np.dot(b, b) - sum_b * sum_b)
+    covariance = count * np.dot(a, b) - sum_a * sum_b
+    return float(covariance / np.sqrt(variances)) if variances > 0 else 0.0
 
 
 @lru_cache(maxsize=16)
 def _verification_grid(design: str, level: int) -> tuple[FloatArray, FloatArray, NDArray]:
-    """Marker values (N²,), grid points (N², 2) in units of the marker size (y up), and
-    which points lie well inside a disc design's disc (its discriminating inside)."""
+    """Marker values (N²,), the marker center then the grid points (1 + N², 2) in units
+    of the marker size (y up), and which grid points lie well inside a disc design's
+    disc (its discriminating inside)."""
     image = (
         nested_level_image(level, _VERIFY_GRID)
         if design == "nested"
@@ -252,7 +260,10 @@ def _verification_grid(design: str, level: int) -> tuple[FloatArray, FloatArray,
     grid = np.column_stack([x.ravel(), y.ravel()])
     disc = {"proposed": DISC_RADIUS, "nested": NESTED_DISC_RADIUS}.get(design, 0.0)
     interior = np.hypot(grid[:, 0], grid[:, 1]) < 0.85 * disc
-    return image.astype(np.float64).ravel(), grid, interior
+    tables = (image.astype(np.float64).ravel(), np.vstack([np.zeros((1, 2)), grid]), interior)
+    for table in tables:
+        table.setflags(write=False)
+    return tables
 
 
 def check_frame(image: NDArray[np.uint8], camera: CameraModel) -> NDArray[np.uint8]:
@@ -566,18 +577,18 @@ class LandmarkDetector:
         """
         contours = []
         for index in indices:
-            pixels = contour_points(blobs.contours[index])
-            stride = int(np.ceil(len(pixels) / _MAX_REFINED_POINTS))
+            pixels = blobs.contours[index].reshape(-1, 2)
+            stride = -(-len(pixels) // _MAX_REFINED_POINTS)  # ceil
             contours.append(window.to_frame(pixels[::stride]))
         reach = 2.0 + 0.5 * (window.scale - 1)
         refined = refine_contours(frame, contours, reach)
         points = np.concatenate([edge for edge, _ in refined])
         pad_view = level_to_pad_view(to_level(sample_rays(self._rays, points), rotation_vc))
-        splits = np.cumsum([len(edge) for edge, _ in refined])[:-1]
-        return [
-            (view, blur, edge)
-            for view, (edge, blur) in zip(np.split(pad_view, splits), refined, strict=True)
-        ]
+        views, start = [], 0
+        for edge, blur in refined:
+            views.append((pad_view[start : start + len(edge)], blur, edge))
+            start += len(edge)
+        return views
 
     def _pose(
         self,
@@ -677,23 +688,18 @@ class LandmarkDetector:
 
     def _pad_view_to_pixels(self, pad_view: FloatArray, rotation_vc: FloatArray) -> FloatArray:
         """Distorted pixels (N, 2) of pad-view points (N, 2); NaN where no ray is imaged."""
-        level = pad_view_to_level(pad_view)
-        rays = level @ rotation_vc[:2] + rotation_vc[2]  # (R_VCᵀ [q, 1])ᵀ
-        with np.errstate(divide="ignore", invalid="ignore"):
-            normalized = rays[:, :2] / rays[:, 2:3]
+        rays = pad_view_to_level(pad_view) @ rotation_vc[:2] + rotation_vc[2]  # (R_VCᵀ [q, 1])ᵀ
+        depth = rays[:, 2:3]
+        # Rays behind the camera are not imaged: NaN, which compares False below.
+        normalized = np.divide(
+            rays[:, :2], depth, out=np.full_like(rays[:, :2], np.nan), where=depth > 0
+        )
         pixels = self.camera.normalized_to_pixels(self.camera.distort_normalized(normalized))
-        with np.errstate(invalid="ignore"):
-            nearest = np.rint(pixels)
-            inside = (
-                (rays[:, 2] > 0)
-                & (nearest[:, 0] >= 0)
-                & (nearest[:, 0] <= self.camera.width - 1)
-                & (nearest[:, 1] >= 0)
-                & (nearest[:, 1] <= self.camera.height - 1)
-            )
-        columns, rows = nearest[inside].astype(np.intp).T
+        nearest = np.rint(pixels)
+        u, v = nearest[:, 0], nearest[:, 1]
+        inside = (u >= 0) & (u <= self.camera.width - 1) & (v >= 0) & (v <= self.camera.height - 1)
         valid = np.zeros(len(pixels), dtype=bool)
-        valid[inside] = self._valid[rows, columns]
+        valid[inside] = self._valid[v[inside].astype(np.intp), u[inside].astype(np.intp)]
         pixels[~valid] = np.nan
         return pixels
 
@@ -731,19 +737,19 @@ class LandmarkDetector:
         reproduce its inside and margin.
         """
         template, grid, interior = _verification_grid(self.design, level)
-        pad_view = placement(np.vstack([np.zeros((1, 2)), grid]))
-        center_px, pixels = np.split(self._pad_view_to_pixels(pad_view, rotation_vc), [1])
-        center_px = center_px[0]
-        seen = np.isfinite(pixels).all(axis=1)
-        seen &= (pixels[:, 0] >= 0) & (pixels[:, 0] <= frame.shape[1] - 1)
-        seen &= (pixels[:, 1] >= 0) & (pixels[:, 1] <= frame.shape[0] - 1)
-        if seen.mean() < _MIN_VERIFIED_FRACTION:
+        pixels = self._pad_view_to_pixels(placement(grid), rotation_vc)
+        center_px, pixels = pixels[0], pixels[1:]
+        u, v = pixels[:, 0], pixels[:, 1]
+        # NaN (not imaged) compares False.
+        seen = (u >= 0) & (u <= frame.shape[1] - 1) & (v >= 0) & (v <= frame.shape[0] - 1)
+        if np.count_nonzero(seen) / len(seen) < _MIN_VERIFIED_FRACTION:
             return float("nan"), center_px
-        points = pixels[seen].astype(np.float32).reshape(1, -1, 2)
-        sampled = cv2.remap(frame, points[..., 0], points[..., 1], cv2.INTER_LINEAR).ravel()
-        whole = _normalized_correlation(sampled, template[seen])
+        maps = pixels[seen].T.astype(np.float32)
+        sampled = cv2.remap(frame, maps[None, 0], maps[None, 1], cv2.INTER_LINEAR).ravel()
+        expected = template[seen]
+        whole = _normalized_correlation(sampled, expected)
         inside = interior[seen]
         if not inside.any():
             return whole, center_px
-        inner = _normalized_correlation(sampled[inside], template[seen][inside])
+        inner = _normalized_correlation(sampled[inside], expected[inside])
         return min(whole, inner), center_px

@@ -16,6 +16,8 @@ ink and the marker would break into speckle. With a bright pixel in the block
 from __future__ import annotations
 
 import itertools
+import math
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -32,8 +34,11 @@ def search_blocks(width: int) -> int:
     return int(width) // 250 + 2
 
 
-def _block_edges(length: int, blocks: int) -> NDArray[np.intp]:
-    return np.linspace(0, length, blocks + 1).round().astype(np.intp)
+@lru_cache(maxsize=256)
+def _block_spans(length: int, blocks: int) -> tuple[tuple[int, int], ...]:
+    """(start, stop) of each of ``blocks`` near-equal spans of ``length`` pixels."""
+    edges = np.linspace(0, length, blocks + 1).round().astype(np.intp)
+    return tuple(itertools.pairwise(int(edge) for edge in edges))
 
 
 def partitioned_threshold(
@@ -54,22 +59,27 @@ def partitioned_threshold(
     gray = np.ascontiguousarray(gray, dtype=np.uint8)
     rows, cols = gray.shape
     blocks = int(max(1, min(blocks, rows, cols)))
-    row_edges, col_edges = _block_edges(rows, blocks), _block_edges(cols, blocks)
     all_valid = valid is None or bool(valid.all())
     mask = None if all_valid else np.where(valid, np.uint8(255), np.uint8(0))
     binary = np.zeros((rows, cols), dtype=np.uint8)
-    for r0, r1 in itertools.pairwise(row_edges):
-        for c0, c1 in itertools.pairwise(col_edges):
+    for r0, r1 in _block_spans(rows, blocks):
+        for c0, c1 in _block_spans(cols, blocks):
             block = gray[r0:r1, c0:c1]
-            block_mask = None if mask is None else mask[r0:r1, c0:c1]
-            if block_mask is not None and not block_mask.any():
-                continue  # no valid pixel: nothing here is foreground
-            threshold = cv2.mean(block, block_mask)[0] - offset
+            if mask is None:
+                # cv2.mean's own arithmetic (sum × 1/count), without its mask handling.
+                mean = cv2.sumElems(block)[0] * (1.0 / block.size)
+                block_mask = None
+            else:
+                block_mask = mask[r0:r1, c0:c1]
+                if not cv2.countNonZero(block_mask):
+                    continue  # no valid pixel: nothing here is foreground
+                mean = cv2.mean(block, block_mask)[0]
+            threshold = mean - offset
             if midpoint_floor:
                 low, high, _, _ = cv2.minMaxLoc(block, block_mask)
                 threshold = max(threshold, 0.5 * (low + high))
             # gray ≤ threshold ⇔ gray < floor(threshold) + 1 for integer gray levels.
-            limit = np.floor(threshold) + 1.0
+            limit = math.floor(threshold) + 1.0
             if limit <= 0:
                 continue
             out = binary[r0:r1, c0:c1]
