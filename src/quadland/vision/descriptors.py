@@ -61,9 +61,9 @@ def _contour_moments(
     """(points (N, 2), their mean, the centred contour scaled by _MOMENT_SCALE, its cv2
     moments), or None for fewer than 5 points, a non-finite point or a zero area."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if points.shape[0] < 5 or not np.all(np.isfinite(points)):
+    if points.shape[0] < 5 or not np.isfinite(points).all():
         return None
-    origin = points.mean(axis=0)
+    origin = points.sum(axis=0) / points.shape[0]  # np.mean's arithmetic
     scaled = ((points - origin) * _MOMENT_SCALE).astype(np.float32)
     moments = cv2.moments(scaled)
     if abs(moments["m00"]) < 1e-9:
@@ -143,15 +143,17 @@ class BlobContours:
     def children(self, index: int) -> list[int]:
         return [int(i) for i in np.flatnonzero(self.parent == index)]
 
-    def is_outer(self) -> NDArray[np.bool_]:
-        """True for the outline of a dark blob (even depth), False for a hole's."""
-        depth = np.zeros(len(self.parent), dtype=np.intp)
-        ancestor = self.parent.copy()
-        while np.any(ancestor >= 0):
-            climbing = ancestor >= 0
-            depth[climbing] += 1
-            ancestor[climbing] = self.parent[ancestor[climbing]]
-        return depth % 2 == 0
+    def is_outer(self, indices: NDArray[np.intp] | None = None) -> NDArray[np.bool_]:
+        """True for the outline of a dark blob (even depth), False for a hole's; for
+        the contours ``indices`` (default: all)."""
+        parents = self.parent.tolist()
+        outer = []
+        for index in range(len(parents)) if indices is None else indices.tolist():
+            even = True
+            while (index := parents[index]) >= 0:
+                even = not even
+            outer.append(even)
+        return np.array(outer, dtype=bool)
 
 
 def find_blobs(binary: NDArray[np.uint8]) -> BlobContours:

@@ -27,6 +27,7 @@ implies a speed above ``max_speed_mps`` since the last one is rejected.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -65,7 +66,6 @@ from quadland.vision.descriptors import (
     BlobContours,
     ShapeModel,
     area_centroid,
-    contour_points,
     describe,
     design_models,
     find_blobs,
@@ -371,15 +371,15 @@ class LandmarkDetector:
             return detection
         last = state.last_fix
         if last is not None and 0 < t - last.t <= self.config.speed_gate_window_s:
-            speed = float(np.linalg.norm(detection.fix.position - last.position)) / (t - last.t)
+            speed = math.dist(detection.fix.position, last.position) / (t - last.t)
             if speed > self.config.max_speed_mps:
                 return LandmarkDetection(t, None, f"implied speed {speed:.1f} m/s rejected")
-        contour = window.to_frame(contour_points(blobs.contours[candidate.index]))
-        lo, hi = contour.min(axis=0), contour.max(axis=0)
+        x, y, w, h = cv2.boundingRect(blobs.contours[candidate.index])
+        lo, hi = window.to_frame(np.array([[x, y], [x + w - 1, y + h - 1]]))
         self._state = _TrackState(
             locked=True,
             center_px=(lo + hi) / 2.0,
-            radius_px=float(np.linalg.norm(hi - lo)) / 2.0,
+            radius_px=math.dist(hi, lo) / 2.0,
             pixel_area=float(cv2.contourArea(blobs.contours[candidate.index])) * window.scale**2,
             perimeter_px=float(len(blobs.contours[candidate.index]) * window.scale),
             last_fix=detection.fix,
@@ -414,21 +414,34 @@ class LandmarkDetector:
         )
         blobs = find_blobs(binary)
         best: _Candidate | None = None
-        outer = blobs.is_outer()
-        # Cheapest test first, on all contours at once: enough points, and while
-        # locked a perimeter (px) like the last one's.
+        # Cheapest tests first, on all contours at once: enough points for the
+        # blob's least width and area, and while locked a perimeter (px) like the
+        # last one's; then the outlines of dark blobs (not holes) among those.
         lengths = np.array([len(c) for c in blobs.contours]) * window.scale
-        keep = outer & (lengths >= self.config.min_contour_points)
+        keep = lengths >= self._min_contour_length(window.scale)
         if locked and self._state.perimeter_px > 0:
             ratio = lengths / self._state.perimeter_px
             change = self.config.max_area_change
             keep &= (ratio >= 1.0 / change) & (ratio <= change)
-        for index in np.flatnonzero(keep):
+        indices = np.flatnonzero(keep)
+        for index in indices[blobs.is_outer(indices)]:
             contour = blobs.contours[index]
-            candidate = self._classify(blobs, index, contour, window, rotation_vc, locked, outer)
+            candidate = self._classify(blobs, index, contour, window, rotation_vc, locked)
             if candidate is not None and (best is None or candidate.distance < best.distance):
                 best = candidate
         return None if best is None else (blobs, best, window)
+
+    def _min_contour_length(self, scale: int) -> float:
+        """Fewest contour points (times ``scale``) a blob that :meth:`_plausible` can
+        accept has: ``min_contour_points``; 2(w − 1) for a chain spanning w ≥
+        ``min_blob_px`` pixels and back; and a polygon of area A has a perimeter of at
+        least √(4πA), each chain step being at most √2 long."""
+        config = self.config
+        width = np.ceil(config.min_blob_px / scale)
+        area = self._min_area_px / scale**2
+        return scale * max(
+            config.min_contour_points, 2.0 * (width - 1.0), np.sqrt(2.0 * np.pi * area)
+        )
 
     def _pad_view(self, pixels: NDArray[np.int32], window: _Window, rotation_vc) -> FloatArray:
         """Pad-view coordinates of contour pixels of a window, via the ray table."""
@@ -445,14 +458,10 @@ class LandmarkDetector:
         contour: NDArray[np.int32],
         window: _Window,
         locked: bool,
-        outer: NDArray[np.bool_],
     ) -> bool:
-        """Cheap pixel-space tests a marker outline passes, before any undistortion."""
+        """Cheap pixel-space tests a dark blob's outline (long enough: see
+        :meth:`_min_contour_length`) passes if a marker's, before any undistortion."""
         config = self.config
-        if len(contour) < config.min_contour_points:
-            return False
-        if not outer[index]:
-            return False  # a marker's outline bounds a dark blob, not a hole
         area = cv2.contourArea(contour)
         if area * window.scale**2 < self._min_area_px:
             return False
@@ -480,14 +489,13 @@ class LandmarkDetector:
         window: _Window,
         rotation_vc: FloatArray,
         locked: bool,
-        outer: NDArray[np.bool_],
     ) -> _Candidate | None:
-        if not self._plausible(blobs, index, contour, window, locked, outer):
+        if not self._plausible(blobs, index, contour, window, locked):
             return None
         if locked and self.design != "nested":
             return self._follow(blobs, index, contour, window)
         pad_view = self._pad_view(contour, window, rotation_vc)
-        if not np.all(np.isfinite(pad_view)):
+        if not np.isfinite(pad_view).all():
             return None
         holes = blobs.children(index)
         hole_views = {c: self._pad_view(blobs.contours[c], window, rotation_vc) for c in holes}
@@ -534,7 +542,7 @@ class LandmarkDetector:
         x, y, w, h = cv2.boundingRect(contour)
         center = window.to_frame(np.array([[x + (w - 1) / 2.0, y + (h - 1) / 2.0]]))[0]
         state = self._state
-        distance = float(np.linalg.norm(center - state.center_px)) / max(state.radius_px, 1.0)
+        distance = math.dist(center, state.center_px) / max(state.radius_px, 1.0)
         return _Candidate(index, np.empty((0, 2)), distance, hole=hole)
 
     def _classify_nested(
@@ -610,7 +618,7 @@ class LandmarkDetector:
             frame, blobs, (candidate.index, *holes), window, rotation_vc
         )
         outline, blur, outline_px = refined[0]
-        if not np.all(np.isfinite(outline)):
+        if not np.isfinite(outline).all():
             return LandmarkDetection(t, None, "landmark edge beyond the lens' valid disc")
         strategy = config.strategy
         size = config.size_m
@@ -666,7 +674,7 @@ class LandmarkDetector:
             camera_l, roll, pitch, pose_yaw, self.camera.translation_body_camera
         )
         lo, hi = outline_px.min(axis=0), outline_px.max(axis=0)
-        size_px = float(np.linalg.norm(hi - lo))
+        size_px = math.dist(hi, lo)
         tilt_sigma = config.tilt_sigma_rad if self.uses_imu else config.level_tilt_sigma_rad
         covariance = fix_covariance(height, size_px, blur, tilt_sigma)
         level_size = size * (NESTED_RATIO**candidate.level if self.design == "nested" else 1.0)

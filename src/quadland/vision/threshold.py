@@ -59,8 +59,8 @@ def partitioned_threshold(
     gray = np.ascontiguousarray(gray, dtype=np.uint8)
     rows, cols = gray.shape
     blocks = int(max(1, min(blocks, rows, cols)))
-    all_valid = valid is None or bool(valid.all())
-    mask = None if all_valid else np.where(valid, np.uint8(255), np.uint8(0))
+    # The valid pixels as a 0/1 mask (cv2 takes any nonzero), None if all are.
+    mask = None if valid is None or valid.all() else np.ascontiguousarray(valid).view(np.uint8)
     binary = np.zeros((rows, cols), dtype=np.uint8)
     for r0, r1 in _block_spans(rows, blocks):
         for c0, c1 in _block_spans(cols, blocks):
@@ -80,10 +80,7 @@ def partitioned_threshold(
                 threshold = max(threshold, 0.5 * (low + high))
             # gray ≤ threshold ⇔ gray < floor(threshold) + 1 for integer gray levels.
             limit = math.floor(threshold) + 1.0
-            if limit <= 0:
-                continue
-            out = binary[r0:r1, c0:c1]
-            cv2.threshold(block, limit - 0.5, 255, cv2.THRESH_BINARY_INV, dst=out)
-            if block_mask is not None:
-                cv2.bitwise_and(out, block_mask, dst=out)
-    return binary
+            if limit > 0:
+                out = binary[r0:r1, c0:c1]
+                cv2.threshold(block, limit - 0.5, 255, cv2.THRESH_BINARY_INV, dst=out)
+    return binary if mask is None else cv2.bitwise_and(binary, binary, mask=mask)
