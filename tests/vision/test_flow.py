@@ -2,7 +2,8 @@
 
 Images are made here, independently of the simulator: a warp by a known
 homography for the tracker, and a ray-cast of the ground plane through the
-distorted lens for the estimator.
+distorted lens for the estimator; the covariance is checked on the
+simulator's frames (motion blur, sensor noise), against the truth.
 """
 
 from collections.abc import Callable
@@ -11,12 +12,15 @@ from functools import lru_cache
 import cv2
 import numpy as np
 import pytest
+from scipy import stats
 from scipy.spatial.transform import Rotation
 
 from quadland.camera import CameraModel, crazyflie_fx798t, vrep_512
 from quadland.errors import InputDataError
 from quadland.geometry import FloatArray, camera_pose_in_world, euler_to_matrix
 from quadland.messages import FlowVelocity
+from quadland.sim.render import RenderConfig, Renderer
+from quadland.sim.world import GroundConfig, World, WorldConfig
 from quadland.vision.flow import (
     FeatureTracker,
     FlowConfig,
@@ -143,27 +147,42 @@ def fly(
     config: FlowConfig | None = None,
     start: tuple[float, float, float] = (0.1, -0.2, 0.8),
     attitude: tuple[float, float, float] = (0.05, -0.08, 0.3),
+    renderer: Renderer | None = None,
+    gyro_noise_std: float = 0.0,
 ) -> tuple[list[FlowVelocity | NoEstimate], list[FloatArray]]:
     """Estimates along constant-velocity, constant-rate motion at 30 Hz, and the true body
-    velocity (in {B}) at each estimate's time."""
+    velocity (in {B}) at each estimate's time.
+
+    Frames come from :func:`render_ground`, or from the simulator's ``renderer``
+    (its exposure samples, noise). The gyro is the true rate plus seeded white
+    noise of ``gyro_noise_std`` (rad/s per axis).
+    """
     estimator = FlowEstimator(camera, config)
     rotation0, position0 = euler_to_matrix(*attitude), np.array(start)
+    rng = np.random.default_rng(5)
     outputs, truths = [], []
     interval = 1.0 / 30.0
-    for k in range(frames):
-        t = k * interval
+
+    def camera_pose(t: float) -> tuple[FloatArray, FloatArray]:
         rotation, position = body_pose(t, position0, velocity_world, rotation0, rate_body)
-        rotation_wc, position_wc = camera_pose_in_world(
+        return camera_pose_in_world(
             rotation, position, camera.rotation_body_camera, camera.translation_body_camera
         )
-        height = camera_height_above_ground(position[2], rotation, camera)
-        assert height == pytest.approx(position_wc[2])
-        outputs.append(
-            estimator.process(t, render_ground(camera, rotation_wc, position_wc), rate_body, height)
-        )
-        mid_rotation, _ = body_pose(
+
+    for k in range(frames):
+        t = k * interval
+        mid_rotation, mid_position = body_pose(
             t - 0.5 * interval, position0, velocity_world, rotation0, rate_body
         )
+        height = camera_height_above_ground(mid_position[2], mid_rotation, camera)
+        assert height == pytest.approx(camera_pose(t - 0.5 * interval)[1][2])
+        image = (
+            render_ground(camera, *camera_pose(t))
+            if renderer is None
+            else renderer.render([camera_pose(s) for s in renderer.config.exposure_times(t)], t)
+        )
+        gyro = rate_body + rng.normal(0.0, gyro_noise_std, 3)
+        outputs.append(estimator.process(t, image, gyro, height))
         truths.append(mid_rotation.T @ velocity_world)
     return outputs, truths
 
@@ -183,6 +202,44 @@ def test_estimator_recovers_body_velocity_while_rotating() -> None:
         assert np.all(sigma > 0) and np.all(sigma < 0.02)
     rms = np.sqrt(np.mean(np.square(errors), axis=0))
     assert np.all(rms < [0.004, 0.004, 0.008]), rms
+
+
+def test_reported_covariance_matches_the_error_on_simulator_frames() -> None:
+    """The simulator's frames (motion blur, sensor noise), both cameras, 0.3 m/s while turning
+    at 0.5, 1 and 1.5 m over three patches of ground, the gyro with the noise the
+    configuration assumes: per axis, the mean of (e/σ)² lies inside the χ² bounds of an
+    honest covariance (a σ 2× too small gives about 4, 2× too large about 0.25).
+
+    Successive errors are correlated (lag-1 up to +0.5 measured; their squares then about
+    +0.25), which widens the spread of a mean square by up to (1 + ρ²)/(1 − ρ²) ≈ 1.7: the
+    bounds use N/1.7 degrees of freedom, two-sided at 0.1%.
+    """
+    config = FlowConfig()
+    world = World(WorldConfig(ground=GroundConfig(seed=3)))
+    flights = (((-2.0, -2.0, 0.5), 0.3), ((2.0, -2.0, 1.0), 2.0), ((2.0, 2.0, 1.5), 3.6))
+    normalised = []
+    for camera in (vrep_512(), crazyflie_fx798t()):
+        renderer = Renderer(camera, world, RenderConfig(exposure_s=0.01, blur_samples=2), seed=3)
+        for start, heading in flights:
+            outputs, truths = fly(
+                camera,
+                0.3 * np.array([np.cos(heading), np.sin(heading), 0.0]),
+                np.array([0.04, -0.03, 0.35]),
+                frames=41,
+                config=config,
+                start=start,
+                attitude=(0.03, -0.02, heading),
+                renderer=renderer,
+                gyro_noise_std=config.gyro_noise_std_radps,
+            )
+            for output, truth in zip(outputs[1:], truths[1:], strict=True):
+                assert isinstance(output, FlowVelocity) and output.velocity is not None
+                sigma = np.sqrt(np.diag(output.covariance))
+                normalised.append((output.velocity - truth) / sigma)
+    dof = len(normalised) / 1.7
+    low, high = stats.chi2.ppf([0.0005, 0.9995], dof) / dof
+    mean_square = np.mean(np.square(normalised), axis=0)
+    assert np.all((low < mean_square) & (mean_square < high)), (mean_square, low, high)
 
 
 def test_lever_arm_and_mounting_are_taken_into_account() -> None:

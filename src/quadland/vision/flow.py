@@ -74,7 +74,14 @@ class FlowConfig(StrictModel):
         0.3, ge=0, le=1, description="Fewest inliers as a fraction of the tracked features."
     )
     flow_noise_floor_px: float = Field(
-        0.05, gt=0, description="Least flow noise assumed in the covariance, px per frame."
+        0.01,
+        gt=0,
+        description=(
+            "Least flow noise assumed in the covariance, px per frame per axis: the "
+            "Lucas–Kanade convergence tolerance. Only a guard for fits with almost no "
+            "residual degrees of freedom; the residuals (0.03–0.06 px on the simulator's "
+            "frames) give the noise."
+        ),
     )
     gyro_noise_std_radps: float = Field(
         1e-3,
@@ -372,7 +379,14 @@ class FlowEstimator:
     dominant plane, once found, is not lost to an unlucky draw. The
     covariance holds the flow noise (from the residuals) and the gyro's
     error (``gyro_noise_std_radps``), not the height's: the caller knows
-    that one.
+    that one. The residuals are those of the frame-to-frame displacements,
+    so they already hold the tracking error of both frames; Lucas–Kanade
+    tracks each frame from the previous one, so that error is nearly
+    independent from one displacement to the next (measured against the
+    truth on the simulator's frames: lag-1 correlation of the v/d error
+    between −0.1 and +0.5, not the −0.5 of features located afresh in every
+    frame; the positive part is error that persists while the same features
+    are tracked).
     """
 
     def __init__(self, camera: CameraModel, config: FlowConfig | None = None) -> None:
