@@ -210,8 +210,8 @@ def test_reported_covariance_matches_the_error_on_simulator_frames() -> None:
     configuration assumes: per axis, the mean of (e/σ)² lies inside the χ² bounds of an
     honest covariance (a σ 2× too small gives about 4, 2× too large about 0.25).
 
-    Successive errors are correlated (lag-1 up to +0.5 measured; their squares then about
-    +0.25), which widens the spread of a mean square by up to (1 + ρ²)/(1 − ρ²) ≈ 1.7: the
+    Successive errors are correlated (lag-1 mostly −0.2 to +0.5 measured; their squares then
+    up to +0.25), which widens the spread of a mean square by up to (1 + ρ²)/(1 − ρ²) ≈ 1.7: the
     bounds use N/1.7 degrees of freedom, two-sided at 0.1%.
     """
     config = FlowConfig()
