@@ -298,6 +298,7 @@ class LandmarkDetector:
         self.uses_imu = self.config.strategy in IMU_STRATEGIES
         levels = NESTED_LEVELS if self.design == "nested" else 1
         self._models = [design_models(self.design, level) for level in range(levels)]
+        self._grids = [_verification_grid(self.design, level) for level in range(levels)]
         self._rays = camera.pixel_rays().astype(np.float32)
         self._valid = np.isfinite(self._rays[..., 0])
         self._state = _TrackState()
@@ -446,8 +447,7 @@ class LandmarkDetector:
     def _pad_view(self, pixels: NDArray[np.int32], window: _Window, rotation_vc) -> FloatArray:
         """Pad-view coordinates of contour pixels of a window, via the ray table."""
         uv = np.rint(window.to_frame(pixels.reshape(-1, 2))).astype(np.intp)
-        uv[:, 0] = np.clip(uv[:, 0], 0, self.camera.width - 1)
-        uv[:, 1] = np.clip(uv[:, 1], 0, self.camera.height - 1)
+        np.clip(uv, 0, (self.camera.width - 1, self.camera.height - 1), out=uv)
         rays = self._rays[uv[:, 1], uv[:, 0]]
         return level_to_pad_view(to_level(rays, rotation_vc))
 
@@ -744,7 +744,7 @@ class LandmarkDetector:
         that merely resembles the marker's outline (a ring, a letter) does not
         reproduce its inside and margin.
         """
-        template, grid, interior = _verification_grid(self.design, level)
+        template, grid, interior = self._grids[level]
         pixels = self._pad_view_to_pixels(placement(grid), rotation_vc)
         center_px, pixels = pixels[0], pixels[1:]
         u, v = pixels[:, 0], pixels[:, 1]

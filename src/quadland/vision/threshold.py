@@ -37,8 +37,9 @@ def search_blocks(width: int) -> int:
 @lru_cache(maxsize=256)
 def _block_spans(length: int, blocks: int) -> tuple[tuple[int, int], ...]:
     """(start, stop) of each of ``blocks`` near-equal spans of ``length`` pixels."""
-    edges = np.linspace(0, length, blocks + 1).round().astype(np.intp)
-    return tuple(itertools.pairwise(int(edge) for edge in edges))
+    step = length / blocks  # np.linspace(0, length, blocks + 1).round(), in Python floats
+    edges = [round(i * step) for i in range(blocks)] + [length]
+    return tuple(itertools.pairwise(edges))
 
 
 def partitioned_threshold(
