@@ -115,7 +115,7 @@ def median(values: FloatArray) -> float:
 @lru_cache(maxsize=8)
 def _profile_layout(
     reach_px: float,
-) -> tuple[FloatArray, FloatArray, NDArray[np.uint8], FloatArray]:
+) -> tuple[FloatArray, FloatArray, NDArray[np.uint8], NDArray[np.intp]]:
     """How profiles of ``reach_px`` are sampled and searched.
 
     Returns the sample offsets along the normal (S,), px; the (2S, 4) matrix taking
@@ -133,7 +133,7 @@ def _profile_layout(
     rank = (2 * np.rint(distance.max() - distance) + 1 + (gaps < (count - 1) / 2.0)).astype(
         np.uint8
     )
-    gap_of_rank = np.zeros(rank.max() + 1)
+    gap_of_rank = np.zeros(rank.max() + 1, dtype=np.intp)
     gap_of_rank[rank] = gaps
     for table in (offsets, sampling, rank, gap_of_rank):
         table.setflags(write=False)
@@ -166,16 +166,17 @@ def _crossings(
     crossing = above[1:] != above[:-1]
     # The crossing nearest the center of the profile (0: none).
     best = (crossing * rank[:, None]).max(axis=0)
-    index = gap_of_rank[best].astype(np.intp)
+    index = gap_of_rank[best]
     columns = np.arange(points.shape[0])
     contrast = (high - low).astype(np.float64)
     found = (best > 0) & (contrast >= _MIN_CONTRAST)
     before = profile[index, columns]
-    step = (profile[index + 1, columns] - before).astype(np.float64)
-    level = 0.5 * (low + high)
-    fraction = np.where(step != 0, (level - before) / np.where(step == 0, 1.0, step), 0.5)
-    shift = offsets[index] + np.minimum(np.maximum(fraction, 0.0), 1.0) * _PROFILE_STEP_PX
-    refined = points + np.where(found, shift, 0.0)[:, None] * normals
+    step = profile[index + 1, columns] - before  # nonzero at a crossing
+    # The mid level lies between the samples either side of a crossing: the
+    # fraction of the step to it is in [0, 1].
+    fraction = (0.5 * (low + high) - before) / np.where(found, step, 1)
+    shift = np.where(found, offsets[index] + fraction * _PROFILE_STEP_PX, 0.0)
+    refined = points + shift[:, None] * normals
     slope = np.abs(profile[1:] - profile[:-1]).max(axis=0) / _PROFILE_STEP_PX
     widths = np.where(found, contrast / np.maximum(slope, 1e-9), np.nan)
     return refined, widths

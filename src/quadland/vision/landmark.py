@@ -237,8 +237,8 @@ def _normalized_correlation(a: NDArray, b: NDArray) -> float:
 
     From sums, which for integer gray levels are exact in float64.
     """
-    a = a.astype(np.float64)
-    b = b.astype(np.float64)
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
     count, sum_a, sum_b = len(a), a.sum(), b.sum()
     variances = (count * np.dot(a, a) - sum_a * sum_a) * (count * np.dot(b, b) - sum_b * sum_b)
     covariance = count * np.dot(a, b) - sum_a * sum_b
@@ -678,11 +678,12 @@ class LandmarkDetector:
         tilt_sigma = config.tilt_sigma_rad if self.uses_imu else config.level_tilt_sigma_rad
         covariance = fix_covariance(height, size_px, blur, tilt_sigma)
         level_size = size * (NESTED_RATIO**candidate.level if self.design == "nested" else 1.0)
-        cos_y, sin_y = np.cos(pose_yaw), np.sin(pose_yaw)
-        rotate = np.array([[cos_y, sin_y], [-sin_y, cos_y]])  # Rz(−ψ)
+        cos_y, sin_y = math.cos(pose_yaw), math.sin(pose_yaw)
+        # Rz(−ψ)ᵀ scaled by the marker's size over the height: marker units → pad view.
+        placing = np.array([[cos_y, -sin_y], [sin_y, cos_y]]) * (level_size / height)
         correlation, center_px = self._correlation(
             frame,
-            lambda grid: center + (grid * level_size) @ rotate.T / height,
+            lambda grid: grid @ placing + center,
             candidate.level,
             rotation_vc,
         )
