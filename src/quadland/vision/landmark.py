@@ -372,7 +372,9 @@ class LandmarkDetector:
             return detection
         last = state.last_fix
         if last is not None and 0 < t - last.t <= self.config.speed_gate_window_s:
-            speed = math.dist(detection.fix.position, last.position) / (t - last.t)
+            speed = math.dist(detection.fix.position.tolist(), last.position.tolist()) / (
+                t - last.t
+            )
             if speed > self.config.max_speed_mps:
                 return LandmarkDetection(t, None, f"implied speed {speed:.1f} m/s rejected")
         x, y, w, h = cv2.boundingRect(blobs.contours[candidate.index])
@@ -380,7 +382,7 @@ class LandmarkDetector:
         self._state = _TrackState(
             locked=True,
             center_px=(lo + hi) / 2.0,
-            radius_px=math.dist(hi, lo) / 2.0,
+            radius_px=math.dist(hi.tolist(), lo.tolist()) / 2.0,
             pixel_area=float(cv2.contourArea(blobs.contours[candidate.index])) * window.scale**2,
             perimeter_px=float(len(blobs.contours[candidate.index]) * window.scale),
             last_fix=detection.fix,
@@ -390,10 +392,11 @@ class LandmarkDetector:
     def _roi(self, shape: tuple[int, ...]) -> tuple[int, int, int, int]:
         state, config = self._state, self.config
         half = max(config.locked_roi_half_px, config.roi_radius_factor * state.radius_px)
-        x0 = int(max(0, np.floor(state.center_px[0] - half)))
-        y0 = int(max(0, np.floor(state.center_px[1] - half)))
-        x1 = int(min(shape[1], np.ceil(state.center_px[0] + half + 1)))
-        y1 = int(min(shape[0], np.ceil(state.center_px[1] + half + 1)))
+        u, v = state.center_px.tolist()
+        x0 = max(0, math.floor(u - half))
+        y0 = max(0, math.floor(v - half))
+        x1 = min(shape[1], math.ceil(u + half + 1))
+        y1 = min(shape[0], math.ceil(v + half + 1))
         return x0, y0, x1, y1
 
     def _search(
@@ -418,7 +421,8 @@ class LandmarkDetector:
         # Cheapest tests first, on all contours at once: enough points for the
         # blob's least width and area, and while locked a perimeter (px) like the
         # last one's; then the outlines of dark blobs (not holes) among those.
-        lengths = np.array([len(c) for c in blobs.contours]) * window.scale
+        lengths = np.fromiter(map(len, blobs.contours), np.intp, len(blobs.contours))
+        lengths *= window.scale
         keep = lengths >= self._min_contour_length(window.scale)
         if locked and self._state.perimeter_px > 0:
             ratio = lengths / self._state.perimeter_px
@@ -540,9 +544,9 @@ class LandmarkDetector:
             if abs(fill - primary.mean[_FILL_FEATURE]) > 2.0 * primary.tolerance[_FILL_FEATURE]:
                 return None
         x, y, w, h = cv2.boundingRect(contour)
-        center = window.to_frame(np.array([[x + (w - 1) / 2.0, y + (h - 1) / 2.0]]))[0]
+        center = window.to_frame(np.array([x + (w - 1) / 2.0, y + (h - 1) / 2.0]))
         state = self._state
-        distance = math.dist(center, state.center_px) / max(state.radius_px, 1.0)
+        distance = math.dist(center.tolist(), state.center_px.tolist()) / max(state.radius_px, 1.0)
         return _Candidate(index, np.empty((0, 2)), distance, hole=hole)
 
     def _classify_nested(
@@ -674,7 +678,7 @@ class LandmarkDetector:
             camera_l, roll, pitch, pose_yaw, self.camera.translation_body_camera
         )
         lo, hi = outline_px.min(axis=0), outline_px.max(axis=0)
-        size_px = math.dist(hi, lo)
+        size_px = math.dist(hi.tolist(), lo.tolist())
         tilt_sigma = config.tilt_sigma_rad if self.uses_imu else config.level_tilt_sigma_rad
         covariance = fix_covariance(height, size_px, blur, tilt_sigma)
         level_size = size * (NESTED_RATIO**candidate.level if self.design == "nested" else 1.0)

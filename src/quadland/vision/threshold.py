@@ -57,7 +57,9 @@ def partitioned_threshold(
     lens fold) are background. ``midpoint_floor`` raises a block's threshold
     to at least (darkest + brightest)/2 of its valid pixels (see above).
     """
-    gray = np.ascontiguousarray(gray, dtype=np.uint8)
+    gray = np.asarray(gray, dtype=np.uint8)
+    if gray.strides[1] != 1:
+        gray = np.ascontiguousarray(gray)  # cv2 takes rows apart, not strided columns
     rows, cols = gray.shape
     blocks = int(max(1, min(blocks, rows, cols)))
     # The valid pixels as a 0/1 mask (cv2 takes any nonzero), None if all are.
