@@ -498,10 +498,13 @@ class LandmarkDetector:
             return None
         if locked and self.design != "nested":
             return self._follow(blobs, index, contour, window)
+        primary, hole_model = self._models[0]
+        holes = blobs.children(index)
+        if hole_model is not None and not holes:
+            return None  # the design has a hole (checked before any undistortion)
         pad_view = self._pad_view(contour, window, rotation_vc)
         if not np.isfinite(pad_view).all():
             return None
-        holes = blobs.children(index)
         hole_views = {c: self._pad_view(blobs.contours[c], window, rotation_vc) for c in holes}
         hole_areas = {c: polygon_area(v) for c, v in hole_views.items()}
         descriptor = describe(pad_view, sum(hole_areas.values()))
@@ -512,14 +515,11 @@ class LandmarkDetector:
             return self._classify_nested(
                 index, pad_view, descriptor, hole_views, hole_areas, needed
             )
-        primary, hole_model = self._models[0]
         if primary.score(descriptor) < needed:
             return None
         distance = primary.distance(descriptor)
         hole = None
         if hole_model is not None:
-            if not holes:
-                return None
             hole = max(holes, key=lambda c: hole_areas[c])
             hole_descriptor = describe(hole_views[hole])
             if hole_descriptor is None or hole_model.score(hole_descriptor) < needed:
