@@ -18,7 +18,7 @@ from quadland.bench.ekf import (
     with_false_fixes,
     with_fix_latency,
 )
-from quadland.geometry import matrix_to_euler
+from quadland.geometry import camera_pose_in_world, matrix_to_euler
 from quadland.messages import FlowVelocity, LandmarkFix
 
 DESIGN_EKF_METRICS = {
@@ -93,6 +93,22 @@ def test_variants_change_only_the_landmark_fixes():
     assert 3 <= len(false) <= 20 and 200 not in false
     offsets = [np.linalg.norm(corrupted[i].message.position - fix.position) for i in false]
     assert all(0.5 <= offset <= 2.0 for offset in offsets)
+
+
+def test_frames_are_rendered_at_their_own_time_between_imu_samples():
+    trajectory = SquareLapTrajectory()
+    truth, _ = simulate_imu(trajectory, np.random.default_rng(0), duration=12.0)
+    times = np.array([state.t for state in truth])
+    source = RenderedPerception()
+    for t in (3.0007, 7.5013, 10.9999):  # between the 2 ms IMU samples, on a leg and a turn
+        rotation, position = source._camera_pose(truth, times, t)
+        state = trajectory.ground_truth(t)
+        expected_rotation, expected_position = camera_pose_in_world(
+            state.rotation, state.position, source.camera.rotation_body_camera,
+            source.camera.translation_body_camera,
+        )  # fmt: skip
+        np.testing.assert_allclose(position, expected_position, atol=1e-6)
+        np.testing.assert_allclose(rotation, expected_rotation, atol=1e-6)
 
 
 @pytest.mark.parametrize("strategy", ["proposed_imu", "apriltag_imu"])

@@ -12,6 +12,7 @@ from ekf_streams import fix, imu_reading
 from quadland.errors import QuadlandError
 from quadland.estimation.config import EkfConfig
 from quadland.estimation.ekf import Ekf, EstimationInputError
+from quadland.estimation.models import YAW_OFFSET, body_velocity_model
 from quadland.geometry import euler_to_matrix
 from quadland.messages import Attitude, FlowVelocity, ImuSample, LandmarkFix, RangeSample
 
@@ -50,7 +51,7 @@ def test_static_vehicle_stays_put_and_covariance_grows_as_closed_form():
 
 
 def test_constant_acceleration_follows_p0_v0t_at2():
-    config = EkfConfig()
+    config = EkfConfig(flow_drift_std=(0.0, 0.0, 0.0))  # the flow reading is near-exact
     p0, v0 = np.array([0.0, 0.5, 1.0]), np.array([0.3, -0.1, 0.05])
     acceleration = np.array([0.2, -0.15, 0.1])
     ekf = static_filter(config, p0, yaw=YAW)
@@ -64,6 +65,30 @@ def test_constant_acceleration_follows_p0_v0t_at2():
     t = 1500 * 0.002
     np.testing.assert_allclose(ekf.state[:3], p0 + v0 * t + 0.5 * acceleration * t**2, atol=1e-8)
     np.testing.assert_allclose(ekf.state[3:6], v0 + acceleration * t, atol=1e-8)
+
+
+def test_flow_noise_adds_its_drift_as_white_noise_of_equal_power():
+    """A metric flow Δt after the previous one is weighed with R + 2σ²τ/Δt·h² (Δt ≤ τ):
+    its χ² value is νᵀ(H P Hᵀ + R + that)⁻¹ν."""
+    config = EkfConfig(flow_drift_std=(1e-3, 2e-3, 3e-3), flow_drift_time_constant=2.0)
+    ekf = static_filter(config, [0.0, 0.0, 1.2], yaw=YAW)
+    reported = np.diag([4e-6, 5e-6, 6e-6])
+    reading = np.array([0.01, -0.02, 0.005])
+    steps = 0
+    for t, interval in ((0.02, 2.0), (0.07, 0.05), (0.08, 0.01)):  # the first: none before
+        while steps * 0.002 < t - 1e-9:
+            steps += 1
+            ekf.predict(*imu_reading(steps * 0.002, np.zeros(3), ROLL, PITCH, YAW))
+        state, covariance = ekf.state.copy(), ekf.covariance.copy()
+        rotation = euler_to_matrix(ROLL, PITCH, YAW + state[YAW_OFFSET])
+        predicted, jacobian = body_velocity_model(state, rotation)
+        drift = np.square(config.flow_drift_std) * 2.0 * 2.0 / interval * state[2] ** 2
+        innovation_covariance = jacobian @ covariance @ jacobian.T + reported + np.diag(drift)
+        innovation = reading - predicted
+        record = ekf.update(FlowVelocity(t, reading, reading, reported, 50, 50))
+        assert record.status == "accepted"
+        expected = innovation @ np.linalg.solve(innovation_covariance, innovation)
+        assert record.mahalanobis_squared == pytest.approx(expected, rel=1e-9)
 
 
 def test_pure_accelerometer_bias_is_learned_from_position_fixes():
@@ -316,9 +341,15 @@ def test_horizontal_flow_corrects_the_height_only_when_configured(corrects):
 
 
 def test_reported_covariances_are_scaled_as_configured():
-    ekf = Ekf(EkfConfig(landmark_covariance_scale=4.0, flow_covariance_scale=9.0))
+    config = EkfConfig(
+        landmark_covariance_scale=4.0, flow_covariance_scale=9.0, attitude_yaw_std=0.02
+    )
+    ekf = Ekf(config)
     ekf.predict(*imu_reading(0.0, np.zeros(3), 0.0, 0.0, 0.0))
-    assert ekf.update(fix(0.0, [0.0, 0.0, 1.0], std=0.01)).noise[0, 0] == pytest.approx(4e-4)
+    record = ekf.update(fix(0.0, [0.0, 0.0, 1.0], std=0.01, yaw=0.1, yaw_std=0.01))
+    assert record.noise[0, 0] == pytest.approx(4e-4)
+    # A fix's yaw is compared with the autopilot's, whose error adds to the fix's.
+    assert record.noise[3, 3] == pytest.approx(4e-4 + 0.02**2)
     np.testing.assert_allclose(ekf.covariance[:3, :3], np.eye(3) * 4e-4)
     flow = FlowVelocity(0.0, None, np.zeros(3), np.eye(3) * 1e-4, 60, 50)
     assert ekf.update(flow).noise[1, 1] == pytest.approx(9e-4)

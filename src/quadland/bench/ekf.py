@@ -387,10 +387,20 @@ class RenderedPerception:
     def _camera_pose(
         self, truth: Sequence[GroundTruth], times: FloatArray, t: float
     ) -> tuple[FloatArray, FloatArray]:
-        sample = truth[min(int(np.searchsorted(times, t)), len(truth) - 1)]
+        """The camera's pose at t, s, interpolated between the truth's samples.
+
+        The nearest sample would render each frame up to one IMU period off its
+        stamp, a velocity error the flow would be blamed for.
+        """
+        later = int(np.clip(np.searchsorted(times, t), 1, len(truth) - 1))
+        before, after = truth[later - 1], truth[later]
+        fraction = float(np.clip((t - before.t) / (after.t - before.t), 0.0, 1.0))
+        position = before.position + fraction * (after.position - before.position)
+        turn, _ = cv2.Rodrigues(before.rotation.T @ after.rotation)
+        rotation = before.rotation @ cv2.Rodrigues(fraction * turn)[0]
         return camera_pose_in_world(
-            sample.rotation,
-            sample.position,
+            rotation,
+            position,
             self.camera.rotation_body_camera,
             self.camera.translation_body_camera,
         )
@@ -534,11 +544,6 @@ PRIMARY_STRATEGY = "proposed_imu"
 FULL_STRATEGIES = ("apriltag_imu", "apriltag")
 #: Seeds averaged by ``full``'s synthetic-sensor runs (``synthetic.<metric>``).
 SYNTHETIC_SEEDS = 5
-#: FlowEstimator reports σ of v/d about 2× below its error on these renders (measured:
-#: 0.0023–0.003 1/s horizontal against 0.0013 reported) and its errors are not white
-#: (lag-1 correlation −0.4); with its covariance scaled by 9 the filter's position stays
-#: inside 3σ on the proposed_imu run (scale 4: 64% of samples).
-PERCEPTION_FLOW_COVARIANCE_SCALE = 9.0
 
 
 def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
@@ -548,9 +553,7 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
     the AprilTag runs and the synthetic-sensor runs over five seeds.
     """
     steps = 1 + (len(FULL_STRATEGIES) + SYNTHETIC_SEEDS if full else 0)
-    config = bench_ekf_config().model_copy(
-        update={"flow_covariance_scale": PERCEPTION_FLOW_COVARIANCE_SCALE}
-    )
+    config = bench_ekf_config()
     trajectory = SquareLapTrajectory()
     metrics = run_variants(seed, RenderedPerception(strategy=PRIMARY_STRATEGY), trajectory, config)
     done = 1
@@ -566,9 +569,6 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
         "inside_3sigma: all three axes within 3σ; nees_mean: position NEES (3 dof, "
         "ideal 3); rms ratios on the 3-D RMS with the same noise draws; fixes.*: the "
         "landmark fixes' own error and the share the gate turned down",
-        "flow_covariance": f"the flow's reported covariance is scaled by "
-        f"{PERCEPTION_FLOW_COVARIANCE_SCALE:g}: its σ is about 2× below its error on these "
-        "frames, and the errors are not white",
         "seed": str(seed),
     }
     if full:

@@ -76,6 +76,22 @@ class EkfConfig(StrictModel):
     flow_covariance_scale: float = Field(
         1.0, gt=0.0, description="factor on the covariance a flow measurement reports"
     )
+    flow_drift_std: tuple[float, float, float] = Field(
+        (1e-4, 1e-4, 3e-4),
+        description="σ of the flow's slowly varying error per body axis (v/d, 1/s), which "
+        "its per-frame covariance cannot show; measured on the simulator's renders at "
+        "0.3 m/s. Counted as the white noise of the same low-frequency power, "
+        "2σ²τ/Δt per measurement Δt apart (σ²·2 at most)",
+    )
+    flow_drift_time_constant: float = Field(
+        3.0, gt=0.0, description="correlation time of that error, s"
+    )
+    attitude_yaw_std: float = Field(
+        0.005,
+        ge=0.0,
+        description="σ of the autopilot yaw's short-term error, rad: a fix's yaw is "
+        "compared with it (plus the estimated offset), so it adds to the fix's own",
+    )
     range_std: float = Field(0.02, gt=0.0, description="σ of one range reading, m")
     flow_corrects_height: bool = Field(
         False,

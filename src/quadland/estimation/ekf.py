@@ -11,6 +11,11 @@ is an input, not a state.
   sample to sample k is propagated with sample k's input.
 * **Updates**: flow velocity in {B} (or v/d, whose Jacobian runs through the
   height), landmark position in {W} and yaw, downward range.
+* **Noise**: each measurement's reported covariance, plus what it cannot
+  show: a fix's yaw is compared with the autopilot's, whose error
+  (``attitude_yaw_std``) adds to it; flow adds its slowly varying error
+  (``flow_drift_std``, ``flow_drift_time_constant``) as white noise of the
+  same low-frequency power, so that drift while dead-reckoning is covered.
 * **Time**: every measurement is applied at the time it was *sensed*. A late
   one is inserted into the history of IMU intervals and the filter is
   re-propagated from there (:mod:`quadland.estimation.history`); one from
@@ -83,6 +88,8 @@ MeasurementStatus = Literal[
 ]
 
 _PRIOR_HEIGHT = 1.0
+#: Shortest interval counted between two flow measurements, s (guards a burst).
+_MIN_FLOW_INTERVAL = 1e-3
 #: Gain entries of the height (state 2) from the body x, y rows of v/d flow.
 _HORIZONTAL_FLOW_ON_HEIGHT = (2, slice(0, 2))
 
@@ -126,6 +133,8 @@ class _Flags(NamedTuple):
     initialised: bool
     newest_measurement: float
     rejections: tuple[_Rejection, ...]
+    #: Sensing time of the previous flow measurement applied, s.
+    previous_flow: float = -math.inf
 
 
 @dataclass(frozen=True)
@@ -393,6 +402,13 @@ class Ekf:
             else:
                 self._decide(record, "skipped")
                 return
+            noise = record.noise + self._flow_drift(record.t, message.velocity is not None)
+            self._flags = self._flags._replace(previous_flow=record.t)
+            accepted = self._kalman_update(
+                record, record.value - predicted, jacobian, frozen_gain, noise
+            )
+            self._decide(record, "accepted" if accepted else "rejected")
+            return
         else:
             if (
                 not math.isfinite(record.value[0])
@@ -401,8 +417,22 @@ class Ekf:
                 self._decide(record, "skipped")
                 return
             predicted, jacobian = range_model(self._x, rotation)
-        accepted = self._kalman_update(record, record.value - predicted, jacobian, frozen_gain)
+        accepted = self._kalman_update(record, record.value - predicted, jacobian)
         self._decide(record, "accepted" if accepted else "rejected")
+
+    def _flow_drift(self, t: float, metric: bool) -> FloatArray:
+        """Noise (3×3) for the flow's slowly varying error, for a flow sensed at t, s.
+
+        A first-order error of σ and correlation time τ has, below 1/τ, the power
+        of white noise 2σ²τ/Δt per sample Δt apart; Δt is the interval since the
+        previous flow applied (in sensing order, so replays agree), at most τ. A
+        velocity (``metric``, not v/d) scales it by the height².
+        """
+        cfg = self.config
+        tau = cfg.flow_drift_time_constant
+        interval = min(max(t - self._flags.previous_flow, _MIN_FLOW_INTERVAL), tau)
+        scale = max(float(self._x[2]), cfg.min_flow_height) ** 2 if metric else 1.0
+        return np.diag(np.square(cfg.flow_drift_std) * (2.0 * tau / interval * scale))
 
     def _height_known(self) -> bool:
         height, variance = self._x[2], self._P[2, 2]
@@ -481,7 +511,9 @@ class Ekf:
         P[:, POSITION] = 0.0
         P[POSITION, POSITION] = record.noise[:3, :3]
         newest = max(self._flags.newest_measurement, record.t)
-        self._flags = _Flags(initialised=True, newest_measurement=newest, rejections=())
+        self._flags = self._flags._replace(
+            initialised=True, newest_measurement=newest, rejections=()
+        )
 
     def _kalman_update(
         self,
@@ -489,17 +521,21 @@ class Ekf:
         innovation: FloatArray,
         jacobian: FloatArray,
         frozen_gain: tuple[int, slice] | None = None,
+        noise: FloatArray | None = None,
     ) -> bool:
         """Gate the innovation (χ²) and, if it passes, update with the Joseph form.
+
+        ``noise``: the measurement noise to use, if not the record's own.
 
         ``frozen_gain`` (state index, measurement rows): those rows must not
         correct that state (Schmidt–Kalman "consider"): its uncertainty still
         enters the innovation covariance, its gain there is zero, and the
         Joseph form keeps the covariance right for the gain used.
         """
+        noise = record.noise if noise is None else noise
         P = self._P
         PHt = P @ jacobian.T
-        S = jacobian @ PHt + record.noise
+        S = jacobian @ PHt + noise
         S_inv = np.linalg.inv(S)
         distance2 = float(innovation @ S_inv @ innovation)
         record.mahalanobis_squared = distance2
@@ -511,7 +547,7 @@ class Ekf:
         self._x += gain @ innovation
         self._x[YAW_OFFSET] = wrap_angle(self._x[YAW_OFFSET])
         i_kh = np.eye(STATE_DIM) - gain @ jacobian
-        updated = i_kh @ P @ i_kh.T + gain @ record.noise @ gain.T
+        updated = i_kh @ P @ i_kh.T + gain @ noise @ gain.T
         np.add(updated, updated.T, out=P)
         P *= 0.5
         self._flags = self._flags._replace(
@@ -595,6 +631,7 @@ def _make_record(measurement: Measurement, config: EkfConfig) -> MeasurementReco
             raise EstimationInputError(f"{what}: yaw is not finite; the fix was refused")
         value = np.append(position, measurement.yaw)
         noise = _checked_covariance(covariance, 4, what) * config.landmark_covariance_scale
+        noise[3, 3] += config.attitude_yaw_std**2
         return MeasurementRecord("landmark", t, value, noise, measurement)
     if isinstance(measurement, FlowVelocity):
         what = f"flow velocity at t={measurement.t} s"
