@@ -349,4 +349,3 @@ def run(
         goal_kinds=GOAL_KINDS,
         notes=notes,
     )
-

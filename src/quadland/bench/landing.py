@@ -107,6 +107,7 @@ def trial_scenario(seed: int, trial: int, variant: str = "static") -> Scenario:
 
 def _random_faults(rng: np.random.Generator) -> list[dict[str, Any]]:
     """One of each fault the hover must survive, at random times between 3 and 7 s."""
+
     def start() -> float:
         return float(rng.uniform(3.0, 6.5))
 
@@ -132,7 +133,8 @@ def _moving_trial(seed: int, trial: int) -> Scenario:
     data["seed"] = trial_seed(seed, trial, "moving")
     data["world"]["ground"]["seed"] = int(rng.integers(2**31))
     data["world"]["platform"]["motion"]["velocity_mps"] = [
-        0.5 * math.cos(heading), 0.5 * math.sin(heading)
+        0.5 * math.cos(heading),
+        0.5 * math.sin(heading),
     ]
     data["initial"]["yaw_rad"] = float(rng.uniform(-math.pi, math.pi))
     return model_from_data(data, Scenario, f"landing trial moving {trial}")
@@ -212,9 +214,8 @@ def summarize(seed: int, everything: list[dict[str, Any]]) -> BenchResult:
             metrics[f"{variant}.success_rate"] = sum(o["success"] for o in group) / len(group)
             metrics[f"{variant}.crashes"] = float(sum(o["crashed"] for o in group))
     notes = {
-        "trials": ", ".join(
-            f"{sum(o['variant'] == v for o in everything)} {v}" for v in TRIALS
-        ) + "; fly one alone with quadland.bench.landing.trial_scenario(seed, k, variant)",
+        "trials": ", ".join(f"{sum(o['variant'] == v for o in everything)} {v}" for v in TRIALS)
+        + "; fly one alone with quadland.bench.landing.trial_scenario(seed, k, variant)",
         "timing": "medians over trials of CPU-time figures (one core per trial): "
         "realtime_factor = simulated s per CPU s of the whole loop, onboard_cpu_fraction = "
         "CPU s of perception + EKF + supervisor + control per simulated s",
