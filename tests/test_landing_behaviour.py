@@ -150,8 +150,9 @@ def test_hover_fallback_holds_over_the_pad_on_flow_for_the_operator(tmp_path) ->
 
 
 @pytest.mark.slow
-def test_soft_land_from_a_metre_away_with_the_pad_out_of_view_flies_back_slowly_and_searches(
-) -> None:
+def test_soft_land_from_a_metre_away_with_the_pad_out_of_view_flies_back_slowly_and_searches() -> (
+    None
+):
     mission = [
         {"t": 0.5, "command": "take_off"},
         {"t": 4.0, "command": "go_to_point", "points": [[1.0, 0.0, 0.8]]},

@@ -122,8 +122,12 @@ def test_table_shape():
     for state in regular_airborne:
         assert next_state(state, Event.SOFT_LAND) is FlightState.SOFT_LAND
     # a poor estimate in a closed-loop state leads to a safe (critical) state
-    for state in (FlightState.HOVER, FlightState.GO_TO_POINT, FlightState.TRACK,
-                  FlightState.SOFT_LAND):
+    for state in (
+        FlightState.HOVER,
+        FlightState.GO_TO_POINT,
+        FlightState.TRACK,
+        FlightState.SOFT_LAND,
+    ):
         assert next_state(state, Event.POOR_ESTIMATE) is FlightState.HARD_LAND
     # a hard land, being critical, is left only by touchdown or emergency
     leaving = {e for (s, e) in TRANSITIONS if s is FlightState.HARD_LAND}

@@ -241,9 +241,7 @@ def _score(
     time_in_state: dict[str, float] = {}
     for state in states:
         time_in_state[state] = time_in_state.get(state, 0.0) + period
-    rms = (
-        np.sqrt(np.mean(np.square(errors), axis=0)) if errors else np.full(3, math.nan)
-    )
+    rms = np.sqrt(np.mean(np.square(errors), axis=0)) if errors else np.full(3, math.nan)
     transitions = [
         (tr.t, tr.source.value, tr.target.value, tr.trigger.event.value, tr.trigger.reason)
         for tr in pipeline.supervisor.history

@@ -211,9 +211,7 @@ def test_any_pattern_of_sightings_ends_the_landing_within_its_bounds(shown, fall
     flight = Harness(config=config, sighting=Camera())
     flight.take_off_and_hover()
     land_t = flight.t
-    flight.sighting = Camera(
-        visible=lambda t: any(a <= t - land_t < a + d for a, d in shown)
-    )
+    flight.sighting = Camera(visible=lambda t: any(a <= t - land_t < a + d for a, d in shown))
     flight.submit(Event.SOFT_LAND)
     flight.fly(40.0)
     assert flight.supervisor.state in (FlightState.REST, FlightState.HOVER)

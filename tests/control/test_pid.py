@@ -23,8 +23,9 @@ def test_setpoint_jump_gives_no_derivative_kick():
     after = pid.update(setpoint=5.0, measurement=0.0, measurement_rate=0.1, dt=0.01)
     assert after.derivative == before.derivative == -0.2
     # the set-point's own rate is feed-forward on the derivative
-    moving = pid.update(setpoint=5.0, measurement=0.0, measurement_rate=0.1, dt=0.01,
-                        setpoint_rate=0.6)
+    moving = pid.update(
+        setpoint=5.0, measurement=0.0, measurement_rate=0.1, dt=0.01, setpoint_rate=0.6
+    )
     assert math.isclose(moving.derivative, 2.0 * 0.5)
 
 

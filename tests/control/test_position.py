@@ -53,7 +53,7 @@ def test_far_goal_is_reached_gently_and_held_against_a_steady_push():
     # balanced by kd·v
     gains = CONFIG.position.x
     push = 0.4
-    bound = (gains.kp * CONFIG.position.max_position_error_m + gains.integral_limit + push)
+    bound = gains.kp * CONFIG.position.max_position_error_m + gains.integral_limit + push
     bound /= gains.kd
     speeds = np.linalg.norm(np.diff(positions, axis=0), axis=1) / 0.01
     assert speeds.max() < 1.05 * bound

@@ -182,8 +182,14 @@ def test_fault_wind_gust_pushes_the_vehicle() -> None:
     common = {"duration_s": 2.0, "initial": {"position_m": [0.0, 0.0, 1.0]}, "source": hover,
               "sensors": {"camera": {"enabled": False}}}  # fmt: skip
     calm = run(scenario(**common))
-    gusty = run(scenario(**common, faults=[
-        {"kind": "wind_gust", "start_s": 0.5, "end_s": 1.5, "velocity_mps": [3.0, 0.0, 0.0]}]))
+    gusty = run(
+        scenario(
+            **common,
+            faults=[
+                {"kind": "wind_gust", "start_s": 0.5, "end_s": 1.5, "velocity_mps": [3.0, 0.0, 0.0]}
+            ],
+        )
+    )
     assert gusty.truths[-1].position[0] > calm.truths[-1].position[0] + 0.01
     assert abs(gusty.truths[-1].position[1] - calm.truths[-1].position[1]) < 1e-6
 

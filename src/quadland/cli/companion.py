@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from quadland.vehicles.mavlink import MavlinkBackend, MavlinkConfig
     from quadland.vision.strategies import FrameDetector
 
+
 def register(app: typer.Typer) -> None:
     @app.command()
     def companion(

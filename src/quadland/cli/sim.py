@@ -32,9 +32,7 @@ def register(app: typer.Typer) -> None:
         from quadland.sim.simulator import Simulator
 
         loaded, base_dir = load_scenario(scenario)
-        overrides = {
-            k: v for k, v in (("seed", seed), ("duration_s", duration)) if v is not None
-        }
+        overrides = {k: v for k, v in (("seed", seed), ("duration_s", duration)) if v is not None}
         if overrides:
             data = {**loaded.model_dump(mode="json", exclude_unset=True), **overrides}
             loaded = model_from_data(data, Scenario, f"scenario {scenario}")
@@ -42,8 +40,12 @@ def register(app: typer.Typer) -> None:
         if folder.exists() and not folder.is_dir():
             raise ConfigError(f"--out {folder}: exists and is not a folder; choose another path")
         simulator = Simulator(loaded, base_dir)
-        meta = {"scenario_name": loaded.name, "seed": loaded.seed,
-                "duration_s": loaded.duration_s, "scenario": loaded.model_dump(mode="json")}
+        meta = {
+            "scenario_name": loaded.name,
+            "seed": loaded.seed,
+            "duration_s": loaded.duration_s,
+            "scenario": loaded.model_dump(mode="json"),
+        }
         with (
             RecordingWriter(folder, simulator.camera, meta) as writer,
             progress_bar(console) as bar,

@@ -106,7 +106,9 @@ def height_above(position_z: float, surface_z: float, vehicle: VehicleLimits) ->
 
 
 def touchdown_reason(
-    imu: ImuSample | None, estimate: StateEstimate | None, height: float | None,
+    imu: ImuSample | None,
+    estimate: StateEstimate | None,
+    height: float | None,
     config: TouchdownConfig,
 ) -> str | None:
     """Why the vehicle counts as landed, or None: an IMU z spike, or resting.
@@ -445,8 +447,12 @@ class SoftLand(_ClosedLoop):
         height = self._height(estimate)
         # climbing to search or retry, a thrust rise is no touchdown
         climbing = self.phase in (LandingPhase.SEARCH, LandingPhase.RETRY)
-        landed = None if climbing else touchdown_reason(
-            inputs.imu, inputs.estimate, height, self.config.manoeuvres.touchdown
+        landed = (
+            None
+            if climbing
+            else touchdown_reason(
+                inputs.imu, inputs.estimate, height, self.config.manoeuvres.touchdown
+            )
         )
         if landed is not None:
             return ManoeuvreStep(level_command(inputs.t, 0.0), ManoeuvreStatus.SUCCEEDED, landed)
@@ -680,4 +686,3 @@ class HardLand:
             return ManoeuvreStep(level_command(inputs.t, 0.0), ManoeuvreStatus.SUCCEEDED, landed)
         thrust = self.config.manoeuvres.hard_land_thrust_fraction * vehicle.hover_thrust_n
         return ManoeuvreStep(level_command(inputs.t, thrust))
-

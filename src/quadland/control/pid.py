@@ -64,9 +64,7 @@ class PidController:
         winding_up = saturated and error * unclipped > 0.0
         if dt > 0.0 and gains.ki > 0.0 and not winding_up:
             bound = gains.integral_limit / gains.ki
-            self.error_integral = float(
-                np.clip(self.error_integral + error * dt, -bound, bound)
-            )
+            self.error_integral = float(np.clip(self.error_integral + error * dt, -bound, bound))
         integral = gains.ki * self.error_integral
         total = proportional + integral + derivative
         output = float(np.clip(total, -gains.output_limit, gains.output_limit))
