@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from landmark_scene import render_view
 
 from quadland.camera import vrep_512
-from quadland.vision.contours import median, refine_contours, refine_edges
+from quadland.vision.contours import median, refine_along_normals, refine_contours, refine_edges
 
 
 @settings(max_examples=200, deadline=None)
@@ -32,3 +32,26 @@ def test_refining_contours_together_equals_refining_each() -> None:
         assert np.array_equal(points, expected_points)
         assert blur == expected_blur
     assert not np.array_equal(together[0][0], outer)  # the disc's edge did move them
+
+
+def test_refinement_takes_the_crossing_nearest_the_point() -> None:
+    # A bright bar over columns 11–12 on black: bilinear profiles cross mid level
+    # (100) at x = 10.5 and x = 12.5 exactly; each point moves to the nearer one,
+    # the first (lower) of two as near.
+    image = np.zeros((9, 24), dtype=np.uint8)
+    image[:, 11:13] = 200
+    points = np.array([[11.4, 4.0], [11.6, 4.0], [11.5, 4.0], [10.9, 4.0]])
+    normals = np.tile([1.0, 0.0], (len(points), 1))
+    refined, _ = refine_along_normals(image, points, normals, 2.0)
+    assert np.allclose(refined[:, 0], [10.5, 12.5, 10.5, 10.5], atol=1e-12)
+    assert np.array_equal(refined[:, 1], points[:, 1])
+
+
+def test_points_without_an_edge_in_reach_are_kept() -> None:
+    image = np.full((9, 24), 120, dtype=np.uint8)
+    image[:, 20:] = 200  # an edge 8 px from the points: beyond a 2 px reach
+    points = np.array([[12.0, 4.0], [12.3, 5.0]])
+    normals = np.tile([1.0, 0.0], (len(points), 1))
+    refined, blur = refine_along_normals(image, points, normals, 2.0)
+    assert np.array_equal(refined, points)
+    assert blur == 1.0  # no edge measured: the sharp-edge default

@@ -12,7 +12,7 @@ from quadland.errors import QuadlandError
 from quadland.geometry import euler_to_matrix, wrap_angle
 from quadland.markers import marker_image
 from quadland.vision.descriptors import describe, design_models, find_blobs
-from quadland.vision.landmark import LandmarkConfig, LandmarkDetector
+from quadland.vision.landmark import LandmarkConfig, LandmarkDetector, _Window
 from quadland.vision.landmark_pose import modified_h_polygon, polygon_homography
 from quadland.vision.strategies import make_detector
 from quadland.vision.threshold import partitioned_threshold
@@ -260,3 +260,33 @@ def test_polygon_homography_recovers_a_perspective_h_and_rejects_a_disc() -> Non
     angles = np.linspace(0.0, 2.0 * np.pi, 120, endpoint=False)
     disc = np.column_stack([np.cos(angles), np.sin(angles)])
     assert polygon_homography(disc, model, 0.02) is None
+
+
+@pytest.mark.parametrize("strategy", ["proposed_imu", "modified_h_imu"])
+def test_contour_length_prefilter_never_drops_a_plausible_blob(strategy: str) -> None:
+    # The search skips contours shorter than _min_contour_length before the
+    # plausibility tests; on many blob shapes and sizes, every contour those
+    # tests accept is at least that long, at every window scale.
+    rng = np.random.default_rng(3)
+    image = np.full((240, 320), 230, dtype=np.uint8)
+    for _ in range(160):
+        center = tuple(int(v) for v in rng.integers(10, (310, 230)))
+        axes = tuple(int(v) for v in rng.integers(1, 40, 2))
+        cv2.ellipse(image, center, axes, float(rng.uniform(0, 180)), 0, 360, 20, -1)
+        corner = rng.integers(0, (300, 220))
+        cv2.rectangle(
+            image, tuple(map(int, corner)), tuple(map(int, corner + rng.integers(1, 20, 2))), 20, -1
+        )
+    detector = LandmarkDetector(CAMERA, LandmarkConfig(strategy=strategy))
+    frame = cv2.resize(image, (CAMERA.width, CAMERA.height), interpolation=cv2.INTER_NEAREST)
+    valid = np.ones(frame.shape, dtype=bool)
+    accepted = 0
+    for scale in (1, 2, 3):
+        window = _Window.cut(frame, valid, (0, 0, frame.shape[1], frame.shape[0]), scale)
+        blobs = find_blobs(partitioned_threshold(window.image, 2, valid=window.valid))
+        shortest = detector._min_contour_length(scale)
+        for index, contour in enumerate(blobs.contours):
+            if detector._plausible(blobs, index, contour, window, False):
+                accepted += 1
+                assert len(contour) * scale >= shortest
+    assert accepted > 10  # the shapes did exercise the tests

@@ -44,3 +44,22 @@ def test_search_blocks_follow_the_thesis_rule() -> None:
     assert search_blocks(720) == 4
     assert search_blocks(100) == 2
     assert search_blocks(1280) == 7
+
+
+def test_strided_views_threshold_like_their_copies() -> None:
+    # The detector passes a window of the frame (rows apart) and a downsampled,
+    # strided view of the valid mask; the result is that of plain arrays.
+    rng = np.random.default_rng(2)
+    frame = rng.integers(0, 256, (60, 80)).astype(np.uint8)
+    valid_frame = rng.random((120, 160)) > 0.1
+    window = frame[7:47, 11:61]
+    valid = valid_frame[1:81:2, 3:103:2]
+    binary = partitioned_threshold(window, 2, valid=valid, midpoint_floor=False)
+    copied = partitioned_threshold(window.copy(), 2, valid=valid.copy(), midpoint_floor=False)
+    assert np.array_equal(binary, copied)
+    assert not binary[~valid].any()
+    for rows in (slice(0, 20), slice(20, 40)):
+        for cols in (slice(0, 25), slice(25, 50)):
+            block, mask = window[rows, cols].astype(float), valid[rows, cols]
+            expected = mask & (block <= block[mask].mean() - 20.0)
+            assert np.array_equal(binary[rows, cols] == 255, expected)
