@@ -197,12 +197,45 @@ class MeasurementSource(Protocol):
         self, truth: Sequence[GroundTruth], imu: ImuStream, rng: np.random.Generator
     ) -> list[SensedMeasurement]: ...
 
+    @property
+    def camera(self) -> CameraModel:
+        """The camera that sees the landmark."""
+        ...
+
+    @property
+    def marker_size(self) -> float:
+        """The landmark's outer size, m (at the origin of {W})."""
+        ...
+
+
+def marker_in_view(
+    camera: CameraModel, marker_size: float, truth: GroundTruth, margin_px: float = 10.0
+) -> bool:
+    """Whether all four corners of a marker (side ``marker_size``, m, flat at the origin)
+    image inside the frame of the camera on a body at ``truth``, ``margin_px`` in."""
+    rotation_wc, position_wc = camera_pose_in_world(
+        truth.rotation,
+        truth.position,
+        camera.rotation_body_camera,
+        camera.translation_body_camera,
+    )
+    half = marker_size / 2.0
+    corners = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
+    pixels = camera.project((corners - position_wc) @ rotation_wc)
+    return bool(
+        np.all(np.isfinite(pixels))
+        and np.all(pixels[:, 0] >= margin_px)
+        and np.all(pixels[:, 0] <= camera.width - 1 - margin_px)
+        and np.all(pixels[:, 1] >= margin_px)
+        and np.all(pixels[:, 1] <= camera.height - 1 - margin_px)
+    )
+
 
 @dataclass(frozen=True)
 class SyntheticSensors:
     """Landmark fixes and optical flow from the truth plus noise ("synthetic sensors" mode).
 
-    Fixes: ``fix_rate_hz`` while the whole tag (side ``tag_size``, at the
+    Fixes: ``fix_rate_hz`` while the whole tag (side ``marker_size``, at the
     origin) lies inside the camera image with a margin, detected with
     probability ``detection_probability``; σ of x, y grows linearly and of z
     quadratically with height (as a pose from a tag's image does), the
@@ -215,7 +248,7 @@ class SyntheticSensors:
 
     name: str = "synthetic sensors"
     camera: CameraModel = field(default_factory=vrep_512)
-    tag_size: float = 0.08
+    marker_size: float = 0.08
     margin_px: float = 10.0
     fix_rate_hz: float = 10.0
     detection_probability: float = 0.95
@@ -228,24 +261,8 @@ class SyntheticSensors:
     flow_delay: tuple[float, float] = (0.01, 0.03)
 
     def tag_visible(self, truth: GroundTruth) -> bool:
-        """Whether all four tag corners image inside the frame, margin included."""
-        rotation_wc, position_wc = camera_pose_in_world(
-            truth.rotation,
-            truth.position,
-            self.camera.rotation_body_camera,
-            self.camera.translation_body_camera,
-        )
-        half = self.tag_size / 2.0
-        corners = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
-        pixels = self.camera.project((corners - position_wc) @ rotation_wc)
-        margin = self.margin_px
-        return bool(
-            np.all(np.isfinite(pixels))
-            and np.all(pixels[:, 0] >= margin)
-            and np.all(pixels[:, 0] <= self.camera.width - 1 - margin)
-            and np.all(pixels[:, 1] >= margin)
-            and np.all(pixels[:, 1] <= self.camera.height - 1 - margin)
-        )
+        """Whether the whole tag images inside the frame, margin included."""
+        return marker_in_view(self.camera, self.marker_size, truth, self.margin_px)
 
     def measurements(
         self, truth: Sequence[GroundTruth], imu: ImuStream, rng: np.random.Generator
@@ -309,9 +326,9 @@ class RenderedPerception:
     the interval's middle).
     """
 
-    strategy: str = "proposed_imu"
+    strategy: str = "apriltag_imu"
     camera: CameraModel = field(default_factory=vrep_512)
-    marker_size: float = 0.08
+    marker_size: float = 0.15
     frame_rate_hz: float = 30.0
     exposure_s: float = 0.01
     fix_every: int = 3
@@ -326,7 +343,7 @@ class RenderedPerception:
         """The landmark detector and the marker design it looks for."""
         design = STRATEGIES[self.strategy]
         if design == "apriltag":
-            # Full resolution: the 0.08 m tag is some 30 px across at 1 m.
+            # Full resolution: the tag is some 60 px across at 1 m.
             detector = AprilTagDetector(
                 self.camera,
                 self.marker_size,
@@ -537,11 +554,12 @@ def simulate_imu(
     return truth, readings
 
 
-#: The landmark of the default run: the proposed marker (strategy IV).
-PRIMARY_STRATEGY = "proposed_imu"
-#: What ``full`` adds, each as ``<strategy>.<metric>``: the AprilTag the thesis flew,
-#: with the IMU's tilt and alone.
-FULL_STRATEGIES = ("apriltag_imu", "apriltag")
+#: The landmark of the default run: an AprilTag, as the thesis flew this run, with
+#: the IMU's roll and pitch.
+PRIMARY_STRATEGY = "apriltag_imu"
+#: What ``full`` adds, each as ``<strategy>.<metric>``: the proposed marker (IV) and
+#: the AprilTag alone.
+FULL_STRATEGIES = ("proposed_imu", "apriltag")
 #: Seeds averaged by ``full``'s synthetic-sensor runs (``synthetic.<metric>``).
 SYNTHETIC_SEEDS = 5
 
@@ -549,8 +567,9 @@ SYNTHETIC_SEEDS = 5
 def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = None) -> BenchResult:
     """The §6.2.1.3 run with the perception modules on rendered frames, and its variants.
 
-    The default run flies over the proposed marker (about 40 s); ``full`` adds
-    the AprilTag runs and the synthetic-sensor runs over five seeds.
+    The default run flies over an AprilTag read with the IMU's tilt (about 40 s);
+    ``full`` adds the proposed marker, the AprilTag alone and the synthetic-sensor
+    runs over five seeds.
     """
     steps = 1 + (len(FULL_STRATEGIES) + SYNTHETIC_SEEDS if full else 0)
     config = bench_ekf_config()
@@ -563,7 +582,7 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
         "mode": f"rendered perception: FlowEstimator on every frame (30 Hz, v/d, the height "
         f"left to the filter) and the {PRIMARY_STRATEGY} landmark detector on every third, "
         "late by their measured processing time + 20 ms; IMU and attitude from quadland.sim.imu",
-        "run": "square of side 2 m around the 0.08 m marker at 1 m height, 0.3 m/s, 90° of "
+        "run": "square of side 2 m around the 0.15 m marker at 1 m height, 0.3 m/s, 90° of "
         "yaw per side, seen by the V-REP 512 px camera (10 ms exposure) only near the origin",
         "statistics": "errors of the real-time estimate at 50 Hz after initialisation; "
         "inside_3sigma: all three axes within 3σ; nees_mean: position NEES (3 dof, "
@@ -590,8 +609,8 @@ def run(seed: int = 0, full: bool = False, progress: ProgressCallback | None = N
             worst = name == "out_of_view.max_error_m"
             metrics[f"synthetic.{name}"] = float(np.max(values) if worst else np.mean(values))
         notes["full"] = (
-            f"{', '.join(FULL_STRATEGIES)}.*: the same run over an AprilTag (0.08 m, full "
-            "resolution), with the IMU's roll and pitch and alone; synthetic.*: landmark "
+            f"{', '.join(FULL_STRATEGIES)}.*: the same run over the proposed marker and "
+            "over the AprilTag read alone (6-DoF); synthetic.*: landmark "
             "fixes and flow from truth + noise at the modules' rates, view limits and "
             f"delays, mean over seeds {seed}–{seed + SYNTHETIC_SEEDS - 1} (worst "
             "out-of-view error)"
@@ -629,8 +648,10 @@ def run_variants(
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4)]
     imu_rng, sensor_rng, latency_rng, false_rng = streams
     truth, imu = simulate_imu(trajectory, imu_rng)
-    geometry = SyntheticSensors()
-    visible = [geometry.tag_visible(state) for state in truth[::EVALUATE_EVERY]]
+    visible = [
+        marker_in_view(source.camera, source.marker_size, state)
+        for state in truth[::EVALUATE_EVERY]
+    ]
     measurements = source.measurements(truth, imu, sensor_rng)
     config = config or bench_ekf_config()
     base = run_filter(config, truth, imu, measurements, visible)
