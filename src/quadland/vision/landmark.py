@@ -300,7 +300,9 @@ class LandmarkDetector:
         self._models = [design_models(self.design, level) for level in range(levels)]
         self._grids = [_verification_grid(self.design, level) for level in range(levels)]
         self._rays = camera.pixel_rays().astype(np.float32)
-        self._valid = np.isfinite(self._rays[..., 0])
+        # Pixels with a ray, within a border of pixels without (for lookups off the image).
+        self._valid_bordered = np.pad(np.isfinite(self._rays[..., 0]), 1)
+        self._valid = self._valid_bordered[1:-1, 1:-1]
         self._state = _TrackState()
         # Without de-rotation (strategy I) perspective distorts the invariants.
         search, tracked = (10, 8) if self.uses_imu else (8, 7)
@@ -708,12 +710,10 @@ class LandmarkDetector:
             rays[:, :2], depth, out=np.full_like(rays[:, :2], np.nan), where=depth > 0
         )
         pixels = self.camera.normalized_to_pixels(self.camera.distort_normalized(normalized))
-        nearest = np.rint(pixels)
-        u, v = nearest[:, 0], nearest[:, 1]
-        inside = (u >= 0) & (u <= self.camera.width - 1) & (v >= 0) & (v <= self.camera.height - 1)
-        valid = np.zeros(len(pixels), dtype=bool)
-        valid[inside] = self._valid[v[inside].astype(np.intp), u[inside].astype(np.intp)]
-        pixels[~valid] = np.nan
+        # Nearest pixel, off-image (and NaN) ones onto the border: fmax/fmin drop NaN.
+        nearest = np.fmin(np.fmax(np.rint(pixels), -1.0), (self.camera.width, self.camera.height))
+        columns, rows = (nearest + 1.0).astype(np.intp).T
+        pixels[~self._valid_bordered[rows, columns]] = np.nan
         return pixels
 
     def _perspective_correlation(
