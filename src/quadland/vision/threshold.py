@@ -63,7 +63,9 @@ def partitioned_threshold(
     rows, cols = gray.shape
     blocks = int(max(1, min(blocks, rows, cols)))
     # The valid pixels as a 0/1 mask (cv2 takes any nonzero), None if all are.
-    mask = None if valid is None or valid.all() else np.ascontiguousarray(valid).view(np.uint8)
+    mask = None
+    if valid is not None and not valid.all():
+        mask = np.ascontiguousarray(valid, dtype=bool).view(np.uint8)
     binary = np.zeros((rows, cols), dtype=np.uint8)
     for r0, r1 in _block_spans(rows, blocks):
         for c0, c1 in _block_spans(cols, blocks):
