@@ -5,16 +5,25 @@ Each strategy flies the Table 4 "aggressive landing" trajectory (z = 1.2 ±
 (0.2 m, at the origin of {W} = {L}) on the procedural ground, seen by the
 default 720×480 distorted camera with sensor noise and a 10 ms exposure
 (motion blur from 4 poses over it). The IMU attitude fed to the strategies
-carries Gaussian noise (0.2° on roll and pitch, 1° on yaw). The same times,
-poses and noise serve every strategy, so the timing ratios come from one run.
+is the simulator's autopilot attitude (:class:`~quadland.sim.imu.Imu`,
+default error model: 0.11° on roll and pitch, 0.29° on yaw, correlated over
+0.2 s), the one every simulated flight uses. The same times, poses and noise
+serve every strategy, so the timing ratios come from one run.
 
 Per strategy ``s`` (modified_h, modified_h_imu, circle_imu, proposed_imu,
-apriltag): ``s.rms_x_cm`` … ``s.rms_yaw_deg`` over the frames with a fix;
+apriltag, and apriltag_imu: the tag's yaw and center with the IMU's roll
+and pitch): ``s.rms_x_cm`` … ``s.rms_yaw_deg`` over the frames with a fix;
 ``s.ms_min/avg/max`` over all frames; ``s.detection_rate`` over the frames
 where the whole marker is in the lens' valid view; ``s.speedup_vs_apriltag``
 = AprilTag's average time over this strategy's; ``s.false_fixes_per_1000``
 over frames of a ground covered with marker-like clutter (letters, rings,
 squares, other AprilTags) and no landmark. OpenCV runs on one thread.
+
+A tilt error δ of the IMU moves an IMU-aided fix by about h·δ, which at
+these heights (RMS 1.4 m) is 0.27 cm per axis. The thesis' V-REP runs fed
+the strategies the simulator's exact attitude; ``s.exact_attitude.rms_*``
+are the same frames with that exact attitude, for the IMU-aided strategies:
+the comparison with Table 5 under its own conditions.
 """
 
 from __future__ import annotations
@@ -34,23 +43,26 @@ from quadland.camera import CameraModel, crazyflie_fx798t
 from quadland.geometry import FloatArray, camera_pose_in_world, euler_to_matrix, matrix_to_euler
 from quadland.geometry import wrap_angle as wrap
 from quadland.markers import marker_image
-from quadland.messages import Attitude
+from quadland.messages import Attitude, GroundTruth, LandmarkFix
+from quadland.sim.imu import Imu, ImuConfig
 from quadland.sim.render import RenderConfig, Renderer
 from quadland.sim.trajectories import Table4Trajectory
 from quadland.sim.world import GroundConfig, MarkerConfig, World, WorldConfig
 from quadland.vision.landmark import LandmarkConfig
-from quadland.vision.strategies import STRATEGIES, make_detector
+from quadland.vision.strategies import STRATEGIES, STRATEGIES_WITH_IMU, make_detector
 
 logger = logging.getLogger(__name__)
 
 SUITE = "landmarks"
 #: Table 5's rows, in its order.
 TABLE5_STRATEGIES = ("modified_h", "modified_h_imu", "circle_imu", "proposed_imu", "apriltag")
+#: Every strategy benchmarked: Table 5's and AprilTag with the IMU's tilt.
+BENCH_STRATEGIES = (*TABLE5_STRATEGIES, "apriltag_imu")
+#: The IMU-aided strategies, also run with the exact attitude (Table 5's conditions).
+EXACT_ATTITUDE_STRATEGIES = tuple(s for s in BENCH_STRATEGIES if s in STRATEGIES_WITH_IMU)
 MARKER_SIZE_M = 0.2
 EXPOSURE_S = 0.01
 BLUR_SAMPLES = 4
-ROLL_PITCH_NOISE_RAD = np.deg2rad(0.2)
-YAW_NOISE_RAD = np.deg2rad(1.0)
 CLUTTER_EXTENT_M = 6.0
 CLUTTER_TEXELS = 2400
 
@@ -68,8 +80,11 @@ for _name, _row in {
         _row,
         strict=True,
     ):
-        if _value is not None:
-            REFERENCE[f"{_name}.{_key}"] = _value
+        if _value is None:
+            continue
+        REFERENCE[f"{_name}.{_key}"] = _value
+        if _name in EXACT_ATTITUDE_STRATEGIES and _key.startswith("rms_"):
+            REFERENCE[f"{_name}.exact_attitude.{_key}"] = _value
     if _name != "apriltag":
         REFERENCE[f"{_name}.speedup_vs_apriltag"] = round(87.0 / _row[5], 1)
 
@@ -79,20 +94,21 @@ GOALS: dict[str, float] = {
     "proposed_imu.rms_y_cm": 0.4,
     "proposed_imu.rms_z_cm": 1.5,
     "proposed_imu.rms_yaw_deg": 2.0,
-    "modified_h_imu.rms_x_cm": 0.4,
-    "modified_h_imu.rms_y_cm": 0.2,
-    "modified_h_imu.rms_z_cm": 8.0,
-    "modified_h_imu.rms_yaw_deg": 5.3,
-    "circle_imu.rms_x_cm": 0.7,
-    "circle_imu.rms_y_cm": 0.6,
-    "circle_imu.rms_z_cm": 3.0,
+    # II and III against Table 5 under its conditions (the exact attitude).
+    "modified_h_imu.exact_attitude.rms_x_cm": 0.4,
+    "modified_h_imu.exact_attitude.rms_y_cm": 0.2,
+    "modified_h_imu.exact_attitude.rms_z_cm": 8.0,
+    "modified_h_imu.exact_attitude.rms_yaw_deg": 5.3,
+    "circle_imu.exact_attitude.rms_x_cm": 0.7,
+    "circle_imu.exact_attitude.rms_y_cm": 0.6,
+    "circle_imu.exact_attitude.rms_z_cm": 3.0,
     "apriltag.rms_x_cm": 2.0,
     "apriltag.rms_y_cm": 2.0,
     "apriltag.rms_z_cm": 2.0,
     "apriltag.rms_yaw_deg": 1.6,
     "proposed_imu.speedup_vs_apriltag": 5.0,
-    **{f"{s}.false_fixes_per_1000": 1.0 for s in TABLE5_STRATEGIES},
-    **{f"{s}.detection_rate": 0.99 for s in TABLE5_STRATEGIES},
+    **{f"{s}.false_fixes_per_1000": 1.0 for s in BENCH_STRATEGIES},
+    **{f"{s}.detection_rate": 0.99 for s in BENCH_STRATEGIES},
 }
 GOAL_KINDS: dict[str, GoalKind] = {
     name: ("min" if name.endswith(("detection_rate", "speedup_vs_apriltag")) else "max")
@@ -104,28 +120,25 @@ GOAL_KINDS: dict[str, GoalKind] = {
 class _Frame:
     t: float
     position: FloatArray
-    attitude: tuple[float, float, float]
+    exact: Attitude
     measured: Attitude
     poses: list[tuple[FloatArray, FloatArray]]
 
 
 def _trajectory_frames(camera: CameraModel, count: int, rng: np.random.Generator) -> list[_Frame]:
-    """Evenly spread frames of the Table 4 trajectory with noisy IMU attitudes."""
+    """Evenly spread frames of the Table 4 trajectory with the simulated IMU's attitudes."""
     trajectory = Table4Trajectory()
     exposure = RenderConfig(exposure_s=EXPOSURE_S, blur_samples=BLUR_SAMPLES)
+    imu = Imu(ImuConfig(), rng)
+    still = np.zeros(3)
     frames = []
     for index in range(count):
         t = trajectory.duration * (index + 0.5) / count
         position, rotation = trajectory.pose(t)
-        roll, pitch, yaw = matrix_to_euler(rotation)
-        noise = rng.normal(0.0, 1.0, 3) * [
-            ROLL_PITCH_NOISE_RAD,
-            ROLL_PITCH_NOISE_RAD,
-            YAW_NOISE_RAD,
-        ]
-        measured = Attitude(t, roll + noise[0], pitch + noise[1], float(wrap(yaw + noise[2])))
+        exact = Attitude(t, *matrix_to_euler(rotation))
+        measured = imu.attitude(GroundTruth(t, position, still, still, rotation, still), t)
         poses = [_camera_pose(camera, *trajectory.pose(s)) for s in exposure.exposure_times(t)]
-        frames.append(_Frame(t, position, (roll, pitch, yaw), measured, poses))
+        frames.append(_Frame(t, position, exact, measured, poses))
     return frames
 
 
@@ -220,8 +233,33 @@ def _clutter_frames(
     return frames
 
 
+class _PoseErrors:
+    """Errors of one detector's fixes against the truth."""
+
+    def __init__(self) -> None:
+        self.errors: list[FloatArray] = []
+        self.yaw_errors: list[float] = []
+
+    def add(self, fix: LandmarkFix, frame: _Frame) -> None:
+        self.errors.append(fix.position - frame.position)
+        if fix.yaw is not None:
+            self.yaw_errors.append(float(wrap(fix.yaw - frame.exact.yaw)))
+
+    def metrics(self, prefix: str) -> dict[str, float]:
+        """``prefix.rms_x_cm`` … ``prefix.rms_yaw_deg`` (no yaw for a yaw-less strategy)."""
+        errors = np.array(self.errors) if self.errors else np.full((1, 3), np.nan)
+        metrics = {
+            f"{prefix}.rms_{name}_cm": 100.0 * _rms(list(errors[:, axis]))
+            for axis, name in enumerate("xyz")
+        }
+        if self.yaw_errors:
+            metrics[f"{prefix}.rms_yaw_deg"] = float(np.rad2deg(_rms(self.yaw_errors)))
+        return metrics
+
+
 class _StrategyRun:
-    """One strategy over the trajectory: its marker's world, its detector, its errors."""
+    """One strategy over the trajectory: its marker's world, its detector, its errors;
+    for an IMU-aided strategy also a second detector given the exact attitude."""
 
     def __init__(
         self, camera: CameraModel, ground: GroundConfig, strategy: str, seed: int, config
@@ -232,8 +270,13 @@ class _StrategyRun:
         exposure = RenderConfig(exposure_s=EXPOSURE_S, blur_samples=BLUR_SAMPLES)
         self.renderer = Renderer(camera, world, exposure, seed)
         self.detector = make_detector(camera, design, MARKER_SIZE_M, strategy, config)
-        self.errors: list[FloatArray] = []
-        self.yaw_errors: list[float] = []
+        self.exact_detector = (
+            make_detector(camera, design, MARKER_SIZE_M, strategy, config)
+            if strategy in EXACT_ATTITUDE_STRATEGIES
+            else None
+        )
+        self.pose_errors = _PoseErrors()
+        self.exact_errors = _PoseErrors()
         self.times: list[float] = []
         self.in_view = 0
         self.detected_in_view = 0
@@ -245,24 +288,22 @@ class _StrategyRun:
         self.in_view += visible
         if detection.fix is not None:
             self.detected_in_view += visible
-            self.errors.append(detection.fix.position - frame.position)
-            if detection.fix.yaw is not None:
-                self.yaw_errors.append(float(wrap(detection.fix.yaw - frame.attitude[2])))
+            self.pose_errors.add(detection.fix, frame)
+        if self.exact_detector is not None:
+            exact = self.exact_detector.process(image, frame.t, frame.exact).fix
+            if exact is not None:
+                self.exact_errors.add(exact, frame)
 
     def metrics(self, strategy: str) -> dict[str, float]:
-        errors = np.array(self.errors) if self.errors else np.full((1, 3), np.nan)
-        metrics = {
-            f"{strategy}.rms_{name}_cm": 100.0 * _rms(list(errors[:, axis]))
-            for axis, name in enumerate("xyz")
-        }
-        if self.yaw_errors:
-            metrics[f"{strategy}.rms_yaw_deg"] = float(np.rad2deg(_rms(self.yaw_errors)))
+        metrics = self.pose_errors.metrics(strategy)
+        if self.exact_detector is not None:
+            metrics.update(self.exact_errors.metrics(f"{strategy}.exact_attitude"))
         metrics[f"{strategy}.ms_min"] = float(np.min(self.times))
         metrics[f"{strategy}.ms_avg"] = float(np.mean(self.times))
         metrics[f"{strategy}.ms_max"] = float(np.max(self.times))
         rate = self.detected_in_view / self.in_view if self.in_view else 0.0
         metrics[f"{strategy}.detection_rate"] = rate
-        metrics[f"{strategy}.frames_with_fix"] = float(len(self.errors))
+        metrics[f"{strategy}.frames_with_fix"] = float(len(self.pose_errors.errors))
         metrics[f"{strategy}.frames_in_view"] = float(self.in_view)
         return metrics
 
@@ -293,12 +334,12 @@ def _run(
     trajectory_count = trajectory_count or (300 if full else 100)
     clutter_count = clutter_count or (3000 if full else 200)
     frames = _trajectory_frames(camera, trajectory_count, rng)
-    total = len(TABLE5_STRATEGIES) * (trajectory_count + clutter_count) + clutter_count
+    total = len(BENCH_STRATEGIES) * (trajectory_count + clutter_count) + clutter_count
     done = 0
     metrics: dict[str, float] = {}
     ground = GroundConfig(seed=seed)
-    config = LandmarkConfig(tilt_sigma_rad=float(ROLL_PITCH_NOISE_RAD))
-    runs = {s: _StrategyRun(camera, ground, s, seed, config) for s in TABLE5_STRATEGIES}
+    config = LandmarkConfig(tilt_sigma_rad=ImuConfig().roll_pitch_noise_std)
+    runs = {s: _StrategyRun(camera, ground, s, seed, config) for s in BENCH_STRATEGIES}
     for frame in frames:
         middle = frame.poses[len(frame.poses) // 2]
         visible = marker_fully_in_view(camera, *middle, MARKER_SIZE_M)
@@ -310,8 +351,8 @@ def _run(
             progress(done, total)
     for strategy, run in runs.items():
         metrics.update(run.metrics(strategy))
-    for strategy in TABLE5_STRATEGIES:
-        if strategy != "apriltag":
+    for strategy in BENCH_STRATEGIES:
+        if STRATEGIES[strategy] != "apriltag":
             metrics[f"{strategy}.speedup_vs_apriltag"] = (
                 metrics["apriltag.ms_avg"] / metrics[f"{strategy}.ms_avg"]
             )
@@ -320,7 +361,8 @@ def _run(
         "trajectory": f"Table 4, {trajectory_count} frames over 10 s, marker {MARKER_SIZE_M} m",
         "camera": f"{camera.name} {camera.width}x{camera.height}, noise, {EXPOSURE_S * 1e3:.0f} ms "
         f"exposure ({BLUR_SAMPLES} poses)",
-        "imu_noise": "roll/pitch 0.2 deg, yaw 1 deg (1 sigma)",
+        "imu_noise": "quadland.sim.imu attitude: roll/pitch 0.11 deg, yaw 0.29 deg (1 sigma, "
+        "correlated over 0.2 s); *.exact_attitude.*: the exact attitude, as in V-REP",
         "speedup": "same times and poses for every strategy, each over its own marker; "
         "OpenCV on one thread",
         "clutter": f"{clutter_count} frames, heights 0.3-2.5 m, tilts to 20 deg",
@@ -350,9 +392,9 @@ def _false_fixes(
         camera, world, RenderConfig(exposure_s=EXPOSURE_S, blur_samples=1), seed + 1
     )
     detectors = {
-        s: make_detector(camera, STRATEGIES[s], MARKER_SIZE_M, s, config) for s in TABLE5_STRATEGIES
+        s: make_detector(camera, STRATEGIES[s], MARKER_SIZE_M, s, config) for s in BENCH_STRATEGIES
     }
-    false_fixes = dict.fromkeys(TABLE5_STRATEGIES, 0)
+    false_fixes = dict.fromkeys(BENCH_STRATEGIES, 0)
     for t, poses, attitude in _clutter_frames(camera, count, rng):
         image = renderer.render(poses, t)
         done += 1
