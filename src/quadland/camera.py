@@ -162,9 +162,10 @@ class CameraModel:
         x, y = xy[:, 0], xy[:, 1]
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
-        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-        return np.column_stack([xd, yd])
+        distorted = np.empty_like(xy)
+        distorted[:, 0] = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        distorted[:, 1] = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        return distorted
 
     def project(self, points_camera: ArrayLike) -> FloatArray:
         """Project 3-D points in {C} (N, 3) to distorted pixels (N, 2).
@@ -183,7 +184,7 @@ class CameraModel:
     def normalized_to_pixels(self, points: ArrayLike) -> FloatArray:
         """Pixel coordinates of (already distorted) normalised points (N, 2)."""
         xy = np.asarray(points, dtype=float).reshape(-1, 2)
-        return np.column_stack([self.fx * xy[:, 0] + self.cx, self.fy * xy[:, 1] + self.cy])
+        return xy * (self.fx, self.fy) + (self.cx, self.cy)
 
     def undistort_points(self, pixels: ArrayLike) -> FloatArray:
         """Undistorted normalised coordinates (N, 2) of distorted pixels (N, 2).

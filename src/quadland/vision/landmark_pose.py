@@ -16,7 +16,7 @@ import numpy as np
 
 from quadland.geometry import R_BC_DOWNWARD, FloatArray, euler_to_matrix, wrap_angle
 from quadland.markers import H_BAR_Y, H_HALF_HEIGHT, H_LEG_X
-from quadland.vision.contours import median, pad_view_to_level
+from quadland.vision.contours import pad_view_to_level
 
 #: Coordinates are scaled by this before cv2's float32 fitting routines.
 _FIT_SCALE = 1000.0
@@ -70,15 +70,22 @@ def fit_box(points: FloatArray) -> tuple[FloatArray, float, float]:
     _, _, angle_deg = cv2.minAreaRect(scaled)
     angle = float(np.deg2rad(angle_deg))
     axes = np.array([[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]])
-    local = points @ axes.T
+    ordered = np.sort(points @ axes.T, axis=0)  # each axis sorted on its own
     lows, highs = np.empty(2), np.empty(2)
     for k in range(2):
-        low, high = local[:, k].min(), local[:, k].max()
+        values = ordered[:, k]
+        low, high = values[0], values[-1]
         band = _BOX_SIDE_BAND * (high - low)
-        lows[k] = median(local[local[:, k] <= low + band, k])
-        highs[k] = median(local[local[:, k] >= high - band, k])
+        lows[k] = _sorted_median(values[: np.searchsorted(values, low + band, side="right")])
+        highs[k] = _sorted_median(values[np.searchsorted(values, high - band, side="left") :])
     center = axes.T @ ((lows + highs) / 2.0)
     return center, float(np.hypot(*(highs - lows))), angle
+
+
+def _sorted_median(values: FloatArray) -> float:
+    """Median of a non-empty sorted 1-D array."""
+    middle = len(values) // 2
+    return float(values[middle] if len(values) % 2 else 0.5 * (values[middle - 1] + values[middle]))
 
 
 def modified_h_polygon() -> FloatArray:
