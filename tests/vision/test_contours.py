@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -55,3 +56,22 @@ def test_points_without_an_edge_in_reach_are_kept() -> None:
     refined, blur = refine_along_normals(image, points, normals, 2.0)
     assert np.array_equal(refined, points)
     assert blur == 1.0  # no edge measured: the sharp-edge default
+
+
+def test_refinement_of_a_blurred_edge_from_its_dark_side_is_unbiased() -> None:
+    # A straight step between pixels 19 and 20 (x = 19.5) blurred by a Gaussian of
+    # σ = 0.9 px, refined from points up to a pixel into its dark side, where
+    # contour points are: the mid-level crossing lies on the step within 0.01 px
+    # (a profile reaching 2 px either side of the point ends short of the bright
+    # level and put it 0.06 px into the dark side).
+    columns = np.arange(48, dtype=np.float64)
+    step = np.where(columns > 19.5, 220.0, 20.0)
+    image = cv2.GaussianBlur(np.tile(step, (16, 1)), (0, 0), 0.9)
+    image = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    levels = image[8].astype(np.float64)
+    edge = np.interp(120.0, levels[15:25], columns[15:25])  # the image's own mid level
+    points = np.array([[19.0, 8.0], [18.6, 8.0], [19.3, 7.0]])
+    normals = np.tile([1.0, 0.0], (len(points), 1))
+    refined, _ = refine_along_normals(image, points, normals, 2.0)
+    assert abs(edge - 19.5) < 0.01
+    assert np.allclose(refined[:, 0], edge, atol=0.01)

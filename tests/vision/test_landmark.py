@@ -290,3 +290,74 @@ def test_contour_length_prefilter_never_drops_a_plausible_blob(strategy: str) ->
                 accepted += 1
                 assert len(contour) * scale >= shortest
     assert accepted > 10  # the shapes did exercise the tests
+
+
+@pytest.fixture(scope="module")
+def vrep_ground_renderers():
+    """Simulator renderers of the proposed marker (0.08 and 0.15 m) on procedural
+    grounds 0–7 for the 512 px V-REP camera, 10 ms exposure with 2 blur samples."""
+    from quadland.sim.render import RenderConfig, Renderer
+    from quadland.sim.world import GroundConfig, MarkerConfig, World, WorldConfig
+
+    camera = vrep_512()
+    config = RenderConfig(exposure_s=0.01, blur_samples=2)
+    return {
+        (size, seed): Renderer(
+            camera,
+            World(
+                WorldConfig(
+                    ground=GroundConfig(seed=seed),
+                    markers=[MarkerConfig(design="proposed", size_m=size)],
+                )
+            ),
+            config,
+            seed=seed,
+        )
+        for size in (0.08, 0.15)
+        for seed in range(8)
+    }
+
+
+@pytest.mark.parametrize("size", [0.08, 0.15])
+def test_proposed_imu_finds_small_markers_on_procedural_ground(
+    vrep_ground_renderers, size: float
+) -> None:
+    """A level hover 1 m above the marker, a fresh detector per frame: the marker
+    (20 or 36 px across) is found on every ground and its height is within 1%."""
+    from quadland.geometry import camera_pose_in_world
+
+    camera = vrep_512()
+    position = np.array([0.02, -0.03, 1.0])
+    for seed in range(8):
+        attitude = (0.0, 0.0, 0.3 * seed)
+        camera_pose = camera_pose_in_world(
+            euler_to_matrix(*attitude), position, camera.rotation_body_camera,
+            camera.translation_body_camera,
+        )  # fmt: skip
+        image = vrep_ground_renderers[size, seed].render([camera_pose], 0.0)
+        detector = make_detector(camera, "proposed", size, "proposed_imu")
+        detection = detector.process(image, 0.0, attitude_message(0.0, attitude))
+        assert detection.fix is not None, f"ground {seed}: {detection.reason}"
+        assert abs(detection.fix.position[2] - position[2]) < 0.01 * position[2]
+
+
+@pytest.mark.parametrize(("size", "heights"), [(0.08, (0.5, 0.8, 1.0)), (0.15, (0.5, 1.0, 1.5))])
+def test_height_of_a_blurred_small_disc_is_unbiased(size: float, heights) -> None:
+    """Exact renders blurred by a Gaussian of σ = 0.9 px (the simulator's edges at
+    its coarser mipmap levels): over yaws and offsets, discs 15–40 px across, the
+    mean height error stays below 0.3% of the height (a disc 10 px in radius read 0.1 px
+    per edge small would be 1% high)."""
+    camera = vrep_512()
+    for height in heights:
+        errors = []
+        for k in range(6):
+            attitude = (0.0, 0.0, 1.1 * k)
+            position = np.array([0.004 * k, -0.003 * k, height])
+            image = render_view(camera, "proposed", size, position, attitude)
+            image = cv2.GaussianBlur(image, (0, 0), 0.9)
+            detector = make_detector(camera, "proposed", size, "proposed_imu")
+            fix = detector.process(image, 0.0, attitude_message(0.0, attitude)).fix
+            if fix is not None:
+                errors.append(fix.position[2] - height)
+        assert len(errors) >= 4, f"{height} m: {len(errors)} of 6 found"
+        assert abs(np.mean(errors)) < 0.003 * height, f"{height} m: {np.mean(errors):+.4f} m"

@@ -146,6 +146,28 @@ def _crossings(
     """Edge points moved to their mid-level crossing, and each edge's width (px; NaN
     where no edge with enough contrast was found and the point was kept).
 
+    The profile about a contour point (on the dark side of the edge, up to a pixel
+    from it) reaches less far onto the bright side than onto the dark one; on a
+    blurred edge its brightest sample then falls short of the bright level, the mid
+    level is too dark and the crossing too far onto the dark side (a disc 0.1 px
+    per edge too small at a blur σ of 0.9 px). So the crossing is found twice: the
+    second time in the profile centred on the first crossing, whose reach is
+    symmetric about the edge.
+    """
+    shift, found, _ = _profile_crossings(gray, points, normals, reach_px)
+    centred = points + shift[:, None] * normals
+    recentred, found_again, widths = _profile_crossings(gray, centred, normals, reach_px)
+    again = found & found_again
+    refined = np.where(again[:, None], centred + recentred[:, None] * normals, centred)
+    return refined, np.where(again, widths, np.nan)
+
+
+def _profile_crossings(
+    gray: NDArray[np.uint8], points: FloatArray, normals: FloatArray, reach_px: float
+) -> tuple[FloatArray, NDArray[np.bool_], FloatArray]:
+    """Along each normal, the offset (px) of the mid-level crossing nearest the point
+    (0 where none), whether one with enough contrast was found, and the edge width.
+
     Profiles are laid out one sample per row, one point per column (S, N): every
     step is then a whole-row operation, not a short loop per point.
     """
@@ -176,10 +198,9 @@ def _crossings(
     # fraction of the step to it is in [0, 1].
     fraction = (0.5 * (low + high) - before) / np.where(found, step, 1)
     shift = np.where(found, offsets[index] + fraction * _PROFILE_STEP_PX, 0.0)
-    refined = points + shift[:, None] * normals
     slope = np.abs(profile[1:] - profile[:-1]).max(axis=0) / _PROFILE_STEP_PX
     widths = np.where(found, contrast / np.maximum(slope, 1e-9), np.nan)
-    return refined, widths
+    return shift, found, widths
 
 
 def tilt_rotation(roll: float, pitch: float) -> FloatArray:

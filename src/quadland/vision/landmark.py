@@ -266,6 +266,19 @@ def _verification_grid(design: str, level: int) -> tuple[FloatArray, FloatArray,
     return tables
 
 
+def _blurred_disc_scale(outline_px: FloatArray, blur_px: float) -> float:
+    """True over mid-level radius of a blurred disc whose edge (frame pixels (N, 2))
+    is ``blur_px`` wide (contrast over steepest slope, √(2π)·σ for a Gaussian blur σ).
+
+    Blurred, more of a disc's light spreads out than in from its curved edge: the
+    mid-level contour sits σ²/(2R) inside the edge of radius R, px (a 10 px disc
+    at σ = 0.9 px looks 0.04 px per edge too small, its height 0.4% too large).
+    """
+    radius_px = float(np.mean(np.hypot(*(outline_px - outline_px.mean(axis=0)).T)))
+    sigma_sq = blur_px**2 / (2.0 * math.pi)
+    return 1.0 + sigma_sq / (2.0 * radius_px**2) if radius_px > 0 else 1.0
+
+
 def check_frame(image: NDArray[np.uint8], camera: CameraModel) -> NDArray[np.uint8]:
     """The frame as a 2-D uint8 array of the camera's size; anything else raises."""
     frame = np.asarray(image)
@@ -306,6 +319,11 @@ class LandmarkDetector:
         self._state = _TrackState()
         # Without de-rotation (strategy I) perspective distorts the invariants.
         search, tracked = (10, 8) if self.uses_imu else (8, 7)
+        if self._models[0][1] is not None and self.design != "nested":
+            # A blob 20 px across is digitised coarsely enough that one of its 10
+            # features can leave its tolerance; the hole's own 10 features (also
+            # held to this score) and the pattern check of the inside still stand.
+            search -= 1
         self._search_score = self.config.search_score or search
         # Without de-rotation the pattern is checked through an unmodelled tilt.
         self._min_correlation = self.config.min_correlation or (0.85 if self.uses_imu else 0.83)
@@ -654,7 +672,7 @@ class LandmarkDetector:
                 if self.design == "nested"
                 else DISC_RADIUS
             )
-            height = radius * size / major
+            height = radius * size / (major * _blurred_disc_scale(outline_px, blur))
             if self.design == "circle":
                 yaw = None
                 imu_yaw = attitude.yaw if attitude is not None else 0.0
