@@ -12,7 +12,7 @@ from ekf_streams import fix, imu_reading
 from quadland.errors import QuadlandError
 from quadland.estimation.config import EkfConfig
 from quadland.estimation.ekf import Ekf, EstimationInputError
-from quadland.estimation.models import YAW_OFFSET, body_velocity_model
+from quadland.estimation.models import YAW_OFFSET, body_velocity_model, landmark_model
 from quadland.geometry import euler_to_matrix
 from quadland.messages import Attitude, FlowVelocity, ImuSample, LandmarkFix, RangeSample
 
@@ -67,28 +67,57 @@ def test_constant_acceleration_follows_p0_v0t_at2():
     np.testing.assert_allclose(ekf.state[3:6], v0 + acceleration * t, atol=1e-8)
 
 
-def test_flow_noise_adds_its_drift_as_white_noise_of_equal_power():
-    """A metric flow Δt after the previous one is weighed with R + 2σ²τ/Δt·h² (Δt ≤ τ):
-    its χ² value is νᵀ(H P Hᵀ + R + that)⁻¹ν."""
-    config = EkfConfig(flow_drift_std=(1e-3, 2e-3, 3e-3), flow_drift_time_constant=2.0)
-    ekf = static_filter(config, [0.0, 0.0, 1.2], yaw=YAW)
+def _gauss_markov_factor(interval: float, time_constant: float) -> float:
+    """Long-run variance of the sum of a first-order error sampled Δt apart, per sample
+    and per σ²: (1 + ρ)/(1 − ρ), ρ = exp(−Δt/τ)."""
+    correlation = math.exp(-interval / time_constant)
+    return (1.0 + correlation) / (1.0 - correlation)
+
+
+@pytest.mark.parametrize("kind", ["flow", "fix"])
+def test_correlated_errors_add_their_white_equivalent_noise(kind: str):
+    """A flow (a fix) Δt after the previous one is weighed with its reported noise plus the
+    white-equivalent power of its slowly varying error: σ²·(1 + ρ)/(1 − ρ) for the flow's
+    drift (× h², metric); (h·σ)²·((1 + ρ)/(1 − ρ) − 1) on a fix's x, y, z, whose own
+    covariance counts that error once. Its χ² value is νᵀ(H P Hᵀ + that)⁻¹ν."""
+    config = EkfConfig(
+        flow_drift_std=(1e-3, 2e-3, 3e-3),
+        flow_drift_time_constant=2.0,
+        fix_drift_std_per_m=(0.004, 0.003, 0.002),
+        fix_drift_time_constant=0.3,
+    )
+    ekf = static_filter(config, [0.0, 0.0, 1.2], yaw=YAW)  # a fix at t = 0
     reported = np.diag([4e-6, 5e-6, 6e-6])
     reading = np.array([0.01, -0.02, 0.005])
-    steps = 0
-    for t, interval in ((0.02, 2.0), (0.07, 0.05), (0.08, 0.01)):  # the first: none before
+    steps, previous = 0, -math.inf if kind == "flow" else 0.0
+    for t in (0.02, 0.07, 0.08, 0.9):
         while steps * 0.002 < t - 1e-9:
             steps += 1
             ekf.predict(*imu_reading(steps * 0.002, np.zeros(3), ROLL, PITCH, YAW))
         state, covariance = ekf.state.copy(), ekf.covariance.copy()
         rotation = euler_to_matrix(ROLL, PITCH, YAW + state[YAW_OFFSET])
-        predicted, jacobian = body_velocity_model(state, rotation)
-        drift = np.square(config.flow_drift_std) * 2.0 * 2.0 / interval * state[2] ** 2
-        innovation_covariance = jacobian @ covariance @ jacobian.T + reported + np.diag(drift)
-        innovation = reading - predicted
-        record = ekf.update(FlowVelocity(t, reading, reading, reported, 50, 50))
+        if kind == "flow":
+            predicted, jacobian = body_velocity_model(state, rotation)
+            factor = _gauss_markov_factor(t - previous, config.flow_drift_time_constant)
+            added = np.diag(np.square(config.flow_drift_std) * factor * state[2] ** 2)
+            noise = reported
+            record = ekf.update(FlowVelocity(t, reading, reading, reported, 50, 50))
+        else:
+            measured = fix(t, [0.001, -0.002, 1.2], std=0.003, yaw=YAW)
+            predicted, jacobian = landmark_model(state, rotation, YAW, np.zeros(3), True)
+            factor = _gauss_markov_factor(t - previous, config.fix_drift_time_constant)
+            added = np.zeros((4, 4))
+            added[:3, :3] = np.diag(np.square(np.multiply(config.fix_drift_std_per_m, state[2])))
+            added *= factor - 1.0
+            noise = measured.covariance + np.diag([0, 0, 0, config.attitude_yaw_std**2])
+            reading_fix = np.append(measured.position, measured.yaw)
+            record = ekf.update(measured)
+        innovation = (reading if kind == "flow" else reading_fix) - predicted
+        innovation_covariance = jacobian @ covariance @ jacobian.T + noise + added
         assert record.status == "accepted"
         expected = innovation @ np.linalg.solve(innovation_covariance, innovation)
         assert record.mahalanobis_squared == pytest.approx(expected, rel=1e-9)
+        previous = t
 
 
 def test_pure_accelerometer_bias_is_learned_from_position_fixes():

@@ -80,11 +80,21 @@ class EkfConfig(StrictModel):
         (1e-4, 1e-4, 3e-4),
         description="σ of the flow's slowly varying error per body axis (v/d, 1/s), which "
         "its per-frame covariance cannot show; measured on the simulator's renders at "
-        "0.3 m/s. Counted as the white noise of the same low-frequency power, "
-        "2σ²τ/Δt per measurement Δt apart (σ²·2 at most)",
+        "0.3 m/s. Counted as the white noise of the same long-run power: σ²(1 + ρ)/(1 − ρ), "
+        "ρ = exp(−Δt/τ), for measurements Δt apart (≈ 2σ²τ/Δt)",
     )
     flow_drift_time_constant: float = Field(
         3.0, gt=0.0, description="correlation time of that error, s"
+    )
+    fix_drift_std_per_m: tuple[float, float, float] = Field(
+        (0.002, 0.002, 0.001),
+        description="σ per metre of height of the part of a fix's (x, y, z) error that "
+        "persists across fixes: on x, y the autopilot's tilt error an IMU-aided fix "
+        "inherits (rad), on z the marker's apparent scale (blur, exposure). A fix's own "
+        "covariance counts it once, as if white",
+    )
+    fix_drift_time_constant: float = Field(
+        0.3, gt=0.0, description="correlation time of that error, s"
     )
     attitude_yaw_std: float = Field(
         0.005,

@@ -88,8 +88,8 @@ MeasurementStatus = Literal[
 ]
 
 _PRIOR_HEIGHT = 1.0
-#: Shortest interval counted between two flow measurements, s (guards a burst).
-_MIN_FLOW_INTERVAL = 1e-3
+#: Shortest interval counted between two correlated measurements, s (guards a burst).
+_MIN_INTERVAL = 1e-3
 #: Gain entries of the height (state 2) from the body x, y rows of v/d flow.
 _HORIZONTAL_FLOW_ON_HEIGHT = (2, slice(0, 2))
 
@@ -133,8 +133,9 @@ class _Flags(NamedTuple):
     initialised: bool
     newest_measurement: float
     rejections: tuple[_Rejection, ...]
-    #: Sensing time of the previous flow measurement applied, s.
+    #: Sensing times of the previous flow measurement and landmark fix applied, s.
     previous_flow: float = -math.inf
+    previous_fix: float = -math.inf
 
 
 @dataclass(frozen=True)
@@ -421,18 +422,27 @@ class Ekf:
         self._decide(record, "accepted" if accepted else "rejected")
 
     def _flow_drift(self, t: float, metric: bool) -> FloatArray:
-        """Noise (3×3) for the flow's slowly varying error, for a flow sensed at t, s.
-
-        A first-order error of σ and correlation time τ has, below 1/τ, the power
-        of white noise 2σ²τ/Δt per sample Δt apart; Δt is the interval since the
-        previous flow applied (in sensing order, so replays agree), at most τ. A
-        velocity (``metric``, not v/d) scales it by the height².
+        """Noise (3×3) for the flow's slowly varying error, for a flow sensed at t, s:
+        σ² times :func:`_white_equivalent` of Δt since the previous flow applied.
+        A velocity (``metric``, not v/d) scales it by the height².
         """
         cfg = self.config
-        tau = cfg.flow_drift_time_constant
-        interval = min(max(t - self._flags.previous_flow, _MIN_FLOW_INTERVAL), tau)
+        factor = _white_equivalent(cfg.flow_drift_time_constant, t - self._flags.previous_flow)
         scale = max(float(self._x[2]), cfg.min_flow_height) ** 2 if metric else 1.0
-        return np.diag(np.square(cfg.flow_drift_std) * (2.0 * tau / interval * scale))
+        return np.diag(np.square(cfg.flow_drift_std) * (factor * scale))
+
+    def _fix_drift(self, t: float, dof: int) -> FloatArray:
+        """Noise (dof × dof) for what a fix sensed at t, s, shares with the previous ones:
+        h·σ (``fix_drift_std_per_m``) correlated over ``fix_drift_time_constant``. The
+        fix's own covariance counts it once, as if white; the rest of its
+        white-equivalent power (:func:`_white_equivalent`) is added on x, y and z.
+        """
+        cfg = self.config
+        factor = _white_equivalent(cfg.fix_drift_time_constant, t - self._flags.previous_fix)
+        height = max(float(self._x[2]), 0.0)
+        noise = np.zeros((dof, dof))
+        noise[:3, :3] = np.diag(np.square(np.multiply(cfg.fix_drift_std_per_m, height)))
+        return noise * max(factor - 1.0, 0.0)
 
     def _height_known(self) -> bool:
         height, variance = self._x[2], self._P[2, 2]
@@ -450,6 +460,8 @@ class Ekf:
         pitch: float,
         autopilot_yaw: float,
     ) -> None:
+        drift = self._fix_drift(record.t, record.value.shape[0])
+        self._flags = self._flags._replace(previous_fix=record.t)
         if not self._flags.initialised:
             self._reset_on_fix(record, roll, pitch, autopilot_yaw)
             self._decide(record, "initialised")
@@ -461,7 +473,7 @@ class Ekf:
         innovation = record.value - predicted
         if with_yaw:
             innovation[3] = wrap_angle(innovation[3])
-        if self._kalman_update(record, innovation, jacobian):
+        if self._kalman_update(record, innovation, jacobian, noise=record.noise + drift):
             self._flags = self._flags._replace(rejections=())
             self._decide(record, "accepted")
             return
@@ -608,6 +620,15 @@ def _checked_imu(imu: ImuSample, attitude: Attitude, previous_t: float) -> Float
             f"attitude at t={attitude.t} s: roll/pitch/yaw {angles} not finite; input refused"
         )
     return accel
+
+
+def _white_equivalent(time_constant: float, interval: float) -> float:
+    """(1 + ρ)/(1 − ρ), ρ = exp(−Δt/τ): the factor on σ² that gives white noise, sampled
+    Δt apart, the long-run power of a first-order error (σ, correlation time τ) sampled
+    alike. About 2τ/Δt for close samples, 1 for independent ones (Δt ≫ τ, or none
+    before: Δt = ∞); Δt is at least _MIN_INTERVAL."""
+    correlation = math.exp(-max(interval, _MIN_INTERVAL) / time_constant)
+    return (1.0 + correlation) / (1.0 - correlation)
 
 
 def _make_record(measurement: Measurement, config: EkfConfig) -> MeasurementRecord:
