@@ -45,3 +45,22 @@ def test_clutter_texture_is_seeded() -> None:
     again = clutter_texture(np.random.default_rng(3), 600)
     other = clutter_texture(np.random.default_rng(4), 600)
     assert np.array_equal(first, again) and not np.array_equal(first, other)
+
+
+@pytest.mark.parametrize(
+    "design, strategy", [("circle", "circle_imu"), ("proposed", "proposed_imu")]
+)
+def test_a_faint_copy_of_the_marker_is_ground_not_print(design: str, strategy: str) -> None:
+    """The same view with its contrast scaled about mid-gray: printed contrast (×0.6,
+    Michelson ≈ 0.5) is a fix, a ground-like shade (×0.3, ≈ 0.25) is not."""
+    attitude = (0.05, -0.04, 0.6)
+    position = np.array([0.02, -0.03, 0.9])
+    image = render_view(CAMERA, design, 0.2, position, attitude).astype(np.float64)
+    message = attitude_message(0.0, attitude)
+
+    def detected(scale: float) -> bool:
+        faded = np.clip(128.0 + scale * (image - 128.0), 0, 255).astype(np.uint8)
+        return make_detector(CAMERA, design, 0.2, strategy).process(faded, 0.0, message).detected
+
+    assert detected(1.0) and detected(0.6)
+    assert not detected(0.3)

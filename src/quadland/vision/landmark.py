@@ -232,6 +232,23 @@ _VERIFY_GRID = 16
 _MIN_VERIFIED_FRACTION = 0.8
 
 
+#: Least Michelson contrast (W − B)/(W + B) between where the marker is printed white and
+#: black: ink on paper gives 0.6–0.9 in a camera, a darker patch of ground about 0.2.
+MIN_PRINT_CONTRAST = 0.35
+
+
+def _print_contrast(sampled: NDArray, white: NDArray[np.bool_]) -> float:
+    """Michelson contrast of the mean gray levels where ``white`` holds and where not."""
+    count_white = int(np.count_nonzero(white))
+    if count_white == 0 or count_white == len(white):
+        return 0.0
+    values = np.asarray(sampled, dtype=np.float64)
+    total, bright = values.sum(), values[white].sum()
+    mean_white = bright / count_white
+    mean_black = (total - bright) / (len(values) - count_white)
+    return float((mean_white - mean_black) / max(mean_white + mean_black, 1e-9))
+
+
 def _normalized_correlation(a: NDArray, b: NDArray) -> float:
     """Pearson correlation of two gray-level vectors, 0 if either is constant.
 
@@ -765,7 +782,9 @@ class LandmarkDetector:
         point is carried to the frame through ``placement`` (grid points in
         units of the marker size, {L} axes → pad view) and the pad view; a blob
         that merely resembles the marker's outline (a ring, a letter) does not
-        reproduce its inside and margin.
+        reproduce its inside and margin, and a shade of the ground not the print's
+        contrast. NaN when too little of the marker is in view or its contrast is
+        below MIN_PRINT_CONTRAST.
         """
         template, grid, interior = self._grids[level]
         pixels = self._pad_view_to_pixels(placement(grid), rotation_vc)
@@ -778,6 +797,8 @@ class LandmarkDetector:
         maps = pixels[seen].T.astype(np.float32)
         sampled = cv2.remap(frame, maps[None, 0], maps[None, 1], cv2.INTER_LINEAR).ravel()
         expected = template[seen]
+        if _print_contrast(sampled, expected > 127) < MIN_PRINT_CONTRAST:
+            return float("nan"), center_px
         whole = _normalized_correlation(sampled, expected)
         inside = interior[seen]
         if not inside.any():
