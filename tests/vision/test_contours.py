@@ -72,6 +72,9 @@ def test_refinement_of_a_blurred_edge_from_its_dark_side_is_unbiased() -> None:
     edge = np.interp(120.0, levels[15:25], columns[15:25])  # the image's own mid level
     points = np.array([[19.0, 8.0], [18.6, 8.0], [19.3, 7.0]])
     normals = np.tile([1.0, 0.0], (len(points), 1))
-    refined, _ = refine_along_normals(image, points, normals, 2.0)
+    refined, _ = refine_along_normals(image, points, normals, 2.0, recentre=True)
     assert abs(edge - 19.5) < 0.01
     assert np.allclose(refined[:, 0], edge, atol=0.01)
+    # Refined once, the short bright reach leaves it on the dark side.
+    once, _ = refine_along_normals(image, points, normals, 2.0)
+    assert np.all(once[:, 0] < edge - 0.015)

@@ -75,7 +75,7 @@ def refine_contours(
         return [(points, 1.0) for points in contours]
     points = np.concatenate(chosen)
     normals = np.concatenate([contour_normals(c) for c in chosen])
-    refined, widths = _crossings(gray, points, normals, reach_px)
+    refined, widths = _crossings(gray, points, normals, reach_px, recentre=True)
     results, start = [], 0
     for contour, ok in zip(contours, refinable, strict=True):
         if not ok:
@@ -88,10 +88,20 @@ def refine_contours(
 
 
 def refine_along_normals(
-    gray: NDArray[np.uint8], points: FloatArray, normals: FloatArray, reach_px: float
+    gray: NDArray[np.uint8],
+    points: FloatArray,
+    normals: FloatArray,
+    reach_px: float,
+    recentre: bool = False,
 ) -> tuple[FloatArray, float]:
-    """:func:`refine_edges` with the edge normals (N, 2, unit) given."""
-    refined, widths = _crossings(gray, np.asarray(points, dtype=np.float64), normals, reach_px)
+    """:func:`refine_edges` with the edge normals (N, 2, unit) given.
+
+    The points are taken as predictions of the edge itself (the profile's reach is
+    then symmetric about it); ``recentre`` searches again about the first crossing,
+    for points on one side of the edge (see :func:`_crossings`).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    refined, widths = _crossings(gray, points, normals, reach_px, recentre)
     return refined, _blur_width(widths)
 
 
@@ -141,7 +151,11 @@ def _profile_layout(
 
 
 def _crossings(
-    gray: NDArray[np.uint8], points: FloatArray, normals: FloatArray, reach_px: float
+    gray: NDArray[np.uint8],
+    points: FloatArray,
+    normals: FloatArray,
+    reach_px: float,
+    recentre: bool,
 ) -> tuple[FloatArray, FloatArray]:
     """Edge points moved to their mid-level crossing, and each edge's width (px; NaN
     where no edge with enough contrast was found and the point was kept).
@@ -150,11 +164,13 @@ def _crossings(
     from it) reaches less far onto the bright side than onto the dark one; on a
     blurred edge its brightest sample then falls short of the bright level, the mid
     level is too dark and the crossing too far onto the dark side (a disc 0.1 px
-    per edge too small at a blur σ of 0.9 px). So the crossing is found twice: the
-    second time in the profile centred on the first crossing, whose reach is
-    symmetric about the edge.
+    per edge too small at a blur σ of 0.9 px). So with ``recentre`` the crossing is
+    found twice: the second time in the profile centred on the first crossing, whose
+    reach is symmetric about the edge.
     """
-    shift, found, _ = _profile_crossings(gray, points, normals, reach_px)
+    shift, found, widths = _profile_crossings(gray, points, normals, reach_px)
+    if not recentre:
+        return points + shift[:, None] * normals, np.where(found, widths, np.nan)
     centred = points + shift[:, None] * normals
     recentred, found_again, widths = _profile_crossings(gray, centred, normals, reach_px)
     again = found & found_again
