@@ -204,7 +204,10 @@ def test_watchdog_lands_when_commands_stop() -> None:
 
 def test_emergency_stop_sends_the_stop_setpoint_and_nothing_after() -> None:
     cf, link = crazyflie_with_stub()
-    with CrazyflieBackend("radio://stub", CrazyflieConfig(), crazyflie=cf) as backend:
+    # Watchdog timeouts far beyond the test's span: a loaded CI machine can hold the stub's
+    # log thread past the default 0.3 s, and the watchdog is not what is tested here.
+    patient = CrazyflieConfig(link_timeout_s=10.0, command_timeout_s=10.0)
+    with CrazyflieBackend("radio://stub", patient, crazyflie=cf) as backend:
         backend.send(AttitudeThrustCommand(t=0.0, roll=0.0, pitch=0.0, yaw_rate=0.0, thrust=0.3))
         time.sleep(0.05)
         backend.emergency_stop()
