@@ -139,7 +139,7 @@ class FlightRecorder(Protocol):
 class PipelineStats:
     """Counts and timings of one run of the pipeline.
 
-    perception_ms: wall time of each frame's perception; onboard_s: CPU time
+    perception_ms: wall time of perception on each frame that ran it; onboard_s: CPU time
     of this thread spent in the pipeline (so it fits a companion computer's
     budget regardless of what else runs on the machine).
     """
@@ -271,7 +271,9 @@ class Pipeline:
             self.recorder.on_frame(frame)
         start = time.perf_counter()
         measurements: list[Measurement] = []
+        perceived = False
         if _due(frame.t, self._last_landmark_t, self.config.landmark_rate_hz):
+            perceived = True
             self._last_landmark_t = frame.t
             detection = self.detector.process(frame.image, frame.t, self._attitude_at(frame.t))
             if detection.fix is not None:
@@ -279,6 +281,7 @@ class Pipeline:
                 measurements.append(detection.fix)
         previous_flow_t = -np.inf if self._previous_frame_t is None else self._previous_frame_t
         if self.flow is not None and _due(frame.t, previous_flow_t, self.config.flow_rate_hz):
+            perceived = True
             flow = self._flow(frame)
             if flow is not None:
                 self.stats.flow_estimates += 1
@@ -286,7 +289,8 @@ class Pipeline:
                 if self.recorder is not None:
                     self.recorder.on_flow(flow)
         processing_ms = (time.perf_counter() - start) * 1e3
-        self.stats.perception_ms.append(processing_ms)
+        if perceived:  # frames between the detector's and the flow's turns cost nothing
+            self.stats.perception_ms.append(processing_ms)
         latency = self.config.perception_latency_s
         delay = processing_ms / 1e3 if latency is None else latency
         for measurement in measurements:
