@@ -14,8 +14,9 @@ is an input, not a state.
 * **Noise**: each measurement's reported covariance, plus what it cannot
   show: a fix's yaw is compared with the autopilot's, whose error
   (``attitude_yaw_std``) adds to it; flow adds its slowly varying error
-  (``flow_drift_std``, ``flow_drift_time_constant``) as white noise of the
-  same low-frequency power, so that drift while dead-reckoning is covered.
+  (``flow_drift_std``, ``flow_drift_time_constant``) and fixes the error they
+  share with the fixes before them (``fix_drift_std_per_m``) as white noise of
+  the same long-run power, so that neither averages away in the filter.
 * **Time**: every measurement is applied at the time it was *sensed*. A late
   one is inserted into the history of IMU intervals and the filter is
   re-propagated from there (:mod:`quadland.estimation.history`); one from
@@ -391,6 +392,7 @@ class Ekf:
             self._apply_landmark(record, rotation, roll, pitch, yaw)
             return
         frozen_gain = None
+        noise = record.noise
         if record.kind == "flow":
             message = record.message
             assert isinstance(message, FlowVelocity)
@@ -403,13 +405,8 @@ class Ekf:
             else:
                 self._decide(record, "skipped")
                 return
-            noise = record.noise + self._flow_drift(record.t, message.velocity is not None)
+            noise = noise + self._flow_drift(record.t, message.velocity is not None)
             self._flags = self._flags._replace(previous_flow=record.t)
-            accepted = self._kalman_update(
-                record, record.value - predicted, jacobian, frozen_gain, noise
-            )
-            self._decide(record, "accepted" if accepted else "rejected")
-            return
         else:
             if (
                 not math.isfinite(record.value[0])
@@ -418,7 +415,9 @@ class Ekf:
                 self._decide(record, "skipped")
                 return
             predicted, jacobian = range_model(self._x, rotation)
-        accepted = self._kalman_update(record, record.value - predicted, jacobian)
+        accepted = self._kalman_update(
+            record, record.value - predicted, jacobian, frozen_gain, noise
+        )
         self._decide(record, "accepted" if accepted else "rejected")
 
     def _flow_drift(self, t: float, metric: bool) -> FloatArray:

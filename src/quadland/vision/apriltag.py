@@ -232,8 +232,8 @@ class AprilTagDetector:
         self._cell_m = size_m / APRILTAG_TOTAL_CELLS
         self._detector = shared_detector(quad_decimate, threads)
         self._rays = camera.pixel_rays().astype(np.float32)
-        focal_px = float(np.sqrt(camera.fx * camera.fy))
-        self._min_sigma = MIN_EDGE_SIGMA_PX / focal_px
+        self._focal_px = float(np.sqrt(camera.fx * camera.fy))
+        self._min_sigma = MIN_EDGE_SIGMA_PX / self._focal_px
 
     def reset(self) -> None:
         """No track is kept; present for the common detector interface."""
@@ -350,8 +350,7 @@ class AprilTagDetector:
         measured = np.repeat(normalized[list(_IPPE_ORDER)], 2, axis=0)
         normals = np.tile([[1.0, 0.0], [0.0, 1.0]], (4, 1))
         residual, jacobian = _edge_residuals(rotation_cl, tvec, points, measured, normals)
-        sigma = CORNER_SIGMA_PX / float(np.sqrt(self.camera.fx * self.camera.fy))
-        return pose_covariance(residual, jacobian, sigma)
+        return pose_covariance(residual, jacobian, CORNER_SIGMA_PX / self._focal_px)
 
     def _detect(
         self, frame: NDArray[np.uint8], t: float, attitude: Attitude | None

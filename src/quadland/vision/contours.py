@@ -169,9 +169,9 @@ def _crossings(
     reach is symmetric about the edge.
     """
     shift, found, widths = _profile_crossings(gray, points, normals, reach_px)
-    if not recentre:
-        return points + shift[:, None] * normals, np.where(found, widths, np.nan)
     centred = points + shift[:, None] * normals
+    if not recentre:
+        return centred, np.where(found, widths, np.nan)
     recentred, found_again, widths = _profile_crossings(gray, centred, normals, reach_px)
     again = found & found_again
     refined = np.where(again[:, None], centred + recentred[:, None] * normals, centred)
