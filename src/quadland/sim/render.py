@@ -3,7 +3,8 @@
 For each plane (the ground z = 0, the platform's top, each marker) and each
 output pixel, the pixel's ray (undistorted once per camera with
 :meth:`CameraModel.pixel_rays`, so the lens is exact) is carried by the
-plane's homography to a texel (``cv2.perspectiveTransform``), and the
+plane's homography to a texel (its rows as ``cv2.addWeighted`` over the rays'
+x and y planes, then ``cv2.divide``), and the
 texture is sampled there (``cv2.remap``) from the mipmap level that matches
 the pixel's footprint, so a far or tilted view does not alias: no
 intermediate pinhole image, no second interpolation. Planes are drawn back
@@ -163,7 +164,7 @@ class Renderer:
 
     Per camera, once: the ray of every pixel, the lens' valid disc, the ground
     tiles and the vignetting. Per frame: a homography per visible plane, then a
-    mipmap pick, ``perspectiveTransform`` and ``remap`` per plane (per tile of
+    mipmap pick, the texel of every pixel and ``remap`` per plane (per tile of
     the ground), then the photometric model. Not thread-safe: it reuses work
     buffers; give each thread its own renderer.
     """
@@ -182,13 +183,16 @@ class Renderer:
         rays = camera.pixel_rays()
         valid = np.all(np.isfinite(rays), axis=2)
         self._valid = valid
-        self._rays = np.where(valid[..., None], rays, 0.0).astype(np.float32)
+        rays = np.where(valid[..., None], rays, 0.0).astype(np.float32)
+        # The rays' x and y as separate planes: a homography's rows are then single SIMD passes.
+        self._ray_x = np.ascontiguousarray(rays[..., 0])
+        self._ray_y = np.ascontiguousarray(rays[..., 1])
         self._rim_mask = np.where(valid, 255, 0).astype(np.uint8)
         self._ray_hull = _hull_points(rays[valid])
-        ray_steps, self._ray_steps_usable = _ray_steps_per_pixel(self._rays, valid)
+        ray_steps, self._ray_steps_usable = _ray_steps_per_pixel(rays, valid)
         # Per pixel: homogeneous ray and its steps right and down, for one gather per sample.
         self._ray_samples = np.concatenate(
-            [self._rays, np.ones((*valid.shape, 1)), ray_steps.reshape(*valid.shape, 4)], axis=2
+            [rays, np.ones((*valid.shape, 1)), ray_steps.reshape(*valid.shape, 4)], axis=2
         )
         self._fold_radius, _ = camera.fold_radius
         self._tiles = _tiles_covering(valid)
@@ -218,7 +222,9 @@ class Renderer:
         )
         # Work buffers, reused by every frame.
         shape = (camera.height, camera.width)
-        self._maps = np.empty((*shape, 2), dtype=np.float32)
+        self._map_x = np.empty(shape, dtype=np.float32)
+        self._map_y = np.empty(shape, dtype=np.float32)
+        self._inverse_depth = np.empty(shape, dtype=np.float32)
         self._geometry = np.empty(shape, dtype=np.uint8)
         self._light = np.empty(shape, dtype=np.uint8)
         self._signal = np.empty(shape, dtype=np.float32)
@@ -364,18 +370,28 @@ class Renderer:
         boxes = self._boxes_and_levels(view, texel_from_ray, hidden_tiles or set())
         for box, level in boxes:
             top, bottom, left, right = box
-            rays = self._rays[top:bottom, left:right]
-            texel_from_ray_at_level = texel_from_ray.copy()
-            texel_from_ray_at_level[:2] *= 0.5**level  # level k: pixel coordinates / 2^k
-            maps = cv2.perspectiveTransform(
-                rays, texel_from_ray_at_level, dst=self._maps[top:bottom, left:right]
+            window = (slice(top, bottom), slice(left, right))
+            ray_x, ray_y = self._ray_x[window], self._ray_y[window]
+            # Texel = (row 0 · ray, row 1 · ray) / (row 2 · ray), ray = (x, y, 1); at level k
+            # texel coordinates are divided by 2^k.
+            scale = 0.5**level
+            (a, b, c), (d, e, f), (g, h, i) = texel_from_ray
+            w = cv2.addWeighted(ray_x, g, ray_y, h, i, dst=self._inverse_depth[window])
+            map_x = cv2.addWeighted(
+                ray_x, a * scale, ray_y, b * scale, c * scale, dst=self._map_x[window]
             )
-            target = image[top:bottom, left:right]
-            behind = None if all_in_front else _behind(rays, texel_from_ray[2])
+            map_y = cv2.addWeighted(
+                ray_x, d * scale, ray_y, e * scale, f * scale, dst=self._map_y[window]
+            )
+            cv2.divide(map_x, w, dst=map_x)
+            cv2.divide(map_y, w, dst=map_y)
+            target = image[window]
+            behind = None if all_in_front else _behind(w)
             if behind is not None:
-                maps[behind] = _FAR_OUTSIDE_TEXELS  # a bounded plane leaves these pixels alone
+                map_x[behind] = _FAR_OUTSIDE_TEXELS  # a bounded plane leaves these pixels alone
+                map_y[behind] = _FAR_OUTSIDE_TEXELS
             texture = surface.texture.pyramid[level]
-            cv2.remap(texture, maps, None, cv2.INTER_LINEAR, dst=target, borderMode=border)
+            cv2.remap(texture, map_x, map_y, cv2.INTER_LINEAR, dst=target, borderMode=border)
             if behind is not None and not surface.bounded:
                 target[behind] = self.config.sky_gray
 
@@ -603,9 +619,9 @@ def _hull_points(points: FloatArray) -> FloatArray:
     return hull.reshape(-1, 2).astype(float)
 
 
-def _behind(rays: NDArray[np.float32], third_row: FloatArray) -> NDArray[np.bool_] | None:
-    """Mask of rays (H, W, 2) that do not meet the plane in front of the camera, or None."""
-    inverse_depth = rays[..., 0] * third_row[0] + rays[..., 1] * third_row[1] + third_row[2]
+def _behind(inverse_depth: NDArray[np.float32]) -> NDArray[np.bool_] | None:
+    """Mask of pixels whose ray does not meet the plane in front of the camera (third
+    homography row · ray ≤ 0, ∝ 1 / Z_C), or None if there is none."""
     mask = inverse_depth <= 0
     return mask if np.any(mask) else None
 
