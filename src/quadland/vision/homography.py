@@ -106,12 +106,21 @@ def design_matrix(points: ArrayLike) -> FloatArray:
 
     Rows alternate: the x equation, then the y equation, of each point.
     """
-    xy = np.asarray(points, dtype=float).reshape(-1, 2)
-    x, y = xy[:, 0], xy[:, 1]
-    ones, zeros = np.ones_like(x), np.zeros_like(x)
-    rows_x = np.column_stack([x, y, ones, zeros, zeros, zeros, -x * x, -x * y])
-    rows_y = np.column_stack([zeros, zeros, zeros, x, y, ones, -x * y, -y * y])
-    return np.stack([rows_x, rows_y], axis=1).reshape(-1, _SOLVED_ENTRIES)
+    return _point_design(np.asarray(points, dtype=float).reshape(-1, 2)).reshape(
+        -1, _SOLVED_ENTRIES
+    )
+
+
+def _point_design(xy: FloatArray) -> FloatArray:
+    """:func:`design_matrix` as each point's pair of rows, (N, 2, 8), of points (N, 2)."""
+    rows = np.zeros((len(xy), 2, _SOLVED_ENTRIES))
+    rows[:, 0, 0:2] = xy
+    rows[:, 0, 2] = 1.0
+    rows[:, 1, 3:5] = xy
+    rows[:, 1, 5] = 1.0
+    rows[:, :, 6] = -xy[:, :1] * xy
+    rows[:, :, 7] = -xy[:, 1:] * xy
+    return rows
 
 
 def rotation_flow_matrix(points: ArrayLike) -> FloatArray:
@@ -122,15 +131,22 @@ def rotation_flow_matrix(points: ArrayLike) -> FloatArray:
     δω of the gyro moves the derotated flow by R(p) δω.
     """
     xy = np.asarray(points, dtype=float).reshape(-1, 2)
-    x, y = xy[:, 0], xy[:, 1]
-    rows_x = np.column_stack([-x * y, 1.0 + x * x, -y])
-    rows_y = np.column_stack([-(1.0 + y * y), x * y, x])
-    return np.stack([rows_x, rows_y], axis=1)
+    product = xy[:, 0] * xy[:, 1]
+    one_plus_squares = 1.0 + xy * xy
+    matrices = np.empty((len(xy), 2, 3))
+    matrices[:, 0, 0] = -product
+    matrices[:, 0, 1] = one_plus_squares[:, 0]
+    matrices[:, 0, 2] = -xy[:, 1]
+    matrices[:, 1, 0] = -one_plus_squares[:, 1]
+    matrices[:, 1, 1] = product
+    matrices[:, 1, 2] = xy[:, 0]
+    return matrices
 
 
 def _homography_from_entries(entries: FloatArray) -> FloatArray:
     """H_L (…, 3, 3) from the solved entries (…, 8), with h₃₃ = 0."""
-    full = np.concatenate([entries, np.zeros((*entries.shape[:-1], 1))], axis=-1)
+    full = np.zeros((*entries.shape[:-1], 9))
+    full[..., :_SOLVED_ENTRIES] = entries
     return full.reshape(*entries.shape[:-1], 3, 3)
 
 
@@ -149,8 +165,8 @@ def decompose(
     derotated = gauge - 0.5 * eigenvalues[1] * np.eye(3)
     _, _, rows_v = np.linalg.svd(derotated)
     normal = rows_v[0]
-    mean_ray = np.append(np.asarray(points, dtype=float).reshape(-1, 2).mean(axis=0), 1.0)
-    if normal @ mean_ray < 0.0:
+    mean_point = np.asarray(points, dtype=float).reshape(-1, 2).mean(axis=0)
+    if normal[:2] @ mean_point + normal[2] < 0.0:
         normal = -normal
     return derotated, -(derotated @ normal), normal, eigenvectors[:, 1]
 
@@ -162,9 +178,9 @@ def _velocity_jacobian(normal: FloatArray, middle_eigenvector: FloatArray) -> Fl
     dγ₂ = 2 eᵢ eⱼ (e the middle eigenvector), and H̄ dn = 0 for rank one,
     so ∂(v/d)_a/∂h_ij = −δ_ai n_j + eᵢ eⱼ n_a.
     """
-    jacobian = -np.kron(np.eye(3), normal) + np.outer(
-        normal, np.outer(middle_eigenvector, middle_eigenvector).ravel()
-    )
+    jacobian = np.outer(normal, np.outer(middle_eigenvector, middle_eigenvector).ravel())
+    for row in range(3):
+        jacobian[row, 3 * row : 3 * row + 3] -= normal
     return jacobian[:, :_SOLVED_ENTRIES]
 
 
@@ -172,25 +188,42 @@ def _velocity_jacobian(normal: FloatArray, middle_eigenvector: FloatArray) -> Fl
 class _Problem:
     """Validated input: points (N, 2), derotated flow (N, 2) and its weighted linear system.
 
-    design (2N, 8) and target (2N,) are the rows of u = (I − p e₃ᵀ) H̄ p in
-    h₁₁ … h₃₂, each point's pair multiplied by its residual weight;
-    rotation_design (2N, 3) is, weighted alike, how the derotated flow moves
-    with an error of the angular velocity.
+    point_design (N, 2, 8) holds each point's two rows of
+    u = (I − p e₃ᵀ) H̄ p in h₁₁ … h₃₂ (:func:`design_matrix`); design (2N, 8)
+    and target (2N,) are those rows and the flow, each point's pair
+    multiplied by its residual weight; rotation_design (2N, 3) is, weighted
+    alike, how the derotated flow moves with an error of the angular velocity.
     """
 
     points: FloatArray
     flow: FloatArray
+    point_design: FloatArray
     design: FloatArray
     target: FloatArray
     rotation_design: FloatArray
 
     @classmethod
-    def of(cls, points: FloatArray, flow: FloatArray, weights: FloatArray) -> _Problem:
-        rows = design_matrix(points).reshape(len(points), 2, _SOLVED_ENTRIES)
-        design = np.matmul(weights, rows).reshape(-1, _SOLVED_ENTRIES)
-        target = np.matmul(weights, flow[:, :, None]).reshape(-1)
-        rotation = np.matmul(weights, rotation_flow_matrix(points)).reshape(-1, 3)
-        return cls(points, flow, design, target, rotation)
+    def of(
+        cls, points: FloatArray, flow: FloatArray, angular_velocity: FloatArray, weights: FloatArray
+    ) -> _Problem:
+        """The system of measured ``flow`` at ``points`` seen turning at ``angular_velocity``.
+
+        The rotation's flow matrices serve both the derotation
+        (:func:`derotated_flow`) and the rotation design, which is weighted
+        in one stacked product with the design.
+        """
+        rotation = rotation_flow_matrix(points)
+        derotated = flow + rotation @ angular_velocity
+        rows = _point_design(points)
+        weighted = np.matmul(weights, np.concatenate([rows, rotation], axis=2))
+        return cls(
+            points,
+            derotated,
+            rows,
+            weighted[:, :, :_SOLVED_ENTRIES].reshape(-1, _SOLVED_ENTRIES),
+            np.matmul(weights, derotated[:, :, None]).reshape(-1),
+            weighted[:, :, _SOLVED_ENTRIES:].reshape(-1, 3),
+        )
 
     def squared_residuals(self, entries: FloatArray) -> FloatArray:
         """Squared weighted flow residual of every point under every hypothesis (K, 8): (K, N)."""
@@ -223,11 +256,11 @@ def _problem(
             f"{count} points but {len(uv)} flow vectors and weights of shape {weights.shape}",
             count,
         )
-    if not all(np.all(np.isfinite(array)) for array in (xy, uv, omega, weights)):
+    if not all(np.isfinite(array).all() for array in (xy, uv, omega, weights)):
         return NoEstimate("non-finite points, flow, weights or angular velocity", count)
     if count < MIN_POINTS:
         return NoEstimate(f"too few points ({count} < {MIN_POINTS})", count)
-    return _Problem.of(xy, derotated_flow(xy, uv, omega), weights)
+    return _Problem.of(xy, uv, omega, weights)
 
 
 def solve_continuous_homography(
@@ -281,6 +314,7 @@ def _fit(
     inliers: NDArray[np.bool_],
     flow_sigma_floor: float,
     angular_velocity_sigma: float,
+    solved: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray] | None = None,
 ) -> HomographyEstimate | NoEstimate:
     """Weighted least squares on the inlier points, decomposed, with its covariance.
 
@@ -288,11 +322,12 @@ def _fit(
     residuals, at least ``flow_sigma_floor``) and the gyro's error
     (``angular_velocity_sigma``, rad/s, isotropic), which moves every
     derotated flow vector coherently and so never shows in the residuals.
+    ``solved`` is :func:`_solve` on these inliers when the caller has it.
     """
     total, count = len(problem.points), int(np.count_nonzero(inliers))
     if count < MIN_POINTS:
         return NoEstimate(f"too few points ({count} < {MIN_POINTS})", total, count)
-    solved = _solve(problem, inliers)
+    solved = _solve(problem, inliers) if solved is None else solved
     if solved is None:
         return NoEstimate("degenerate points (collinear or coincident)", total, count)
     entries, left, singular, rows_v, residuals = solved
@@ -321,29 +356,45 @@ def _fit(
     )
 
 
+def _smallest_draws(draws: FloatArray, size: int) -> NDArray[np.intp]:
+    """Columns of each row's ``size`` smallest draws, smallest first: (K, size).
+
+    ``np.argsort(draws, axis=1)[:, :size]`` (for distinct draws; a sample
+    without replacement from uniform ones), by successive minima.
+    """
+    remaining = draws.copy()
+    rows = np.arange(len(draws))
+    columns = np.empty((len(draws), size), dtype=np.intp)
+    for rank in range(size):
+        columns[:, rank] = smallest = remaining.argmin(axis=1)
+        remaining[rows, smallest] = np.inf
+    return columns
+
+
 def _minimal_sample_entries(
-    points: FloatArray, flow: FloatArray, samples: NDArray[np.intp]
+    problem: _Problem, samples: NDArray[np.intp]
 ) -> tuple[FloatArray, NDArray[np.bool_]]:
     """Entries h₁₁ … h₃₂ of every 4-point sample (K, 8) and a mask of the well-posed ones.
 
     A sample with three nearly collinear points (twice their triangle's area
     below ``_MIN_SAMPLE_AREA``) is not solved. Four points determine H_L
-    exactly, so weights do not change it.
+    exactly, so weights do not change it: the unweighted rows are solved.
     """
-    corners = points[samples]
-    edges = corners[:, :, None, :] - corners[:, None, :, :]
-    areas = [
-        np.abs(edges[:, b, a, 0] * edges[:, c, a, 1] - edges[:, b, a, 1] * edges[:, c, a, 0])
-        for a, b, c in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3))
-    ]
-    well_posed = np.min(areas, axis=0) > _MIN_SAMPLE_AREA
-    design = design_matrix(corners.reshape(-1, 2)).reshape(len(samples), 8, 8)
+    corners = problem.points[samples]
+    # The four triangles (a, b, c) of a sample: (0,1,2), (0,1,3), (0,2,3), (1,2,3).
+    apex = corners[:, [0, 0, 0, 1]]
+    first = corners[:, [1, 1, 2, 2]] - apex
+    second = corners[:, [2, 3, 3, 3]] - apex
+    areas = np.abs(first[..., 0] * second[..., 1] - first[..., 1] * second[..., 0])
+    well_posed = areas.min(axis=1) > _MIN_SAMPLE_AREA
+    design = problem.point_design[samples].reshape(len(samples), 8, _SOLVED_ENTRIES)
     design[~well_posed] = np.eye(_SOLVED_ENTRIES)
+    target = problem.flow[samples].reshape(len(samples), 8, 1)
     try:
-        entries = np.linalg.solve(design, flow[samples].reshape(len(samples), 8, 1))[..., 0]
+        entries = np.linalg.solve(design, target)[..., 0]
     except np.linalg.LinAlgError:  # an exactly singular sample the area test let through
         return np.zeros((len(samples), _SOLVED_ENTRIES)), np.zeros(len(samples), dtype=bool)
-    return entries, well_posed & np.all(np.isfinite(entries), axis=1)
+    return entries, well_posed & np.isfinite(entries).all(axis=1)
 
 
 def ransac_continuous_homography(
@@ -380,8 +431,9 @@ def ransac_continuous_homography(
         return problem
     count = len(problem.points)
     required = max(min_inliers, int(np.ceil(min_inlier_fraction * count)), MIN_POINTS)
-    samples = np.argsort(rng.random((iterations, count)), axis=1)[:, :MIN_POINTS]
-    entries, well_posed = _minimal_sample_entries(problem.points, problem.flow, samples)
+    samples = _smallest_draws(rng.random((iterations, count)), MIN_POINTS)
+    entries, well_posed = _minimal_sample_entries(problem, samples)
+    prior, guess = None, None
     if prior_inliers is not None:
         prior = np.asarray(prior_inliers, dtype=bool).reshape(count)
         guess = _solve(problem, prior) if prior.sum() >= required else None
@@ -394,17 +446,19 @@ def ransac_continuous_homography(
     if not np.any(np.isfinite(cost)):
         return NoEstimate("degenerate points (collinear or coincident)", count)
     inliers = squared[int(np.argmin(cost))] < threshold**2
+    # The least-squares solution on `inliers`, once known (the prior's when they agree).
+    solved = guess if guess is not None and np.array_equal(inliers, prior) else None
     for _ in range(_REFINEMENTS):
         if np.count_nonzero(inliers) < required:
             break
-        solved = _solve(problem, inliers)
+        solved = _solve(problem, inliers) if solved is None else solved
         if solved is None:
             break
         refined = problem.squared_residuals(solved[0][None])[0] < threshold**2
         if np.array_equal(refined, inliers):
             break
-        inliers = refined
+        inliers, solved = refined, None
     found = int(np.count_nonzero(inliers))
     if found < required:
         return NoEstimate(f"too few inliers ({found} < {required})", count, found)
-    return _fit(problem, inliers, flow_sigma_floor, angular_velocity_sigma)
+    return _fit(problem, inliers, flow_sigma_floor, angular_velocity_sigma, solved)
