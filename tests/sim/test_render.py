@@ -12,6 +12,7 @@ import pytest
 from quadland.camera import CameraModel, crazyflie_fx798t, vrep_512
 from quadland.errors import InputDataError
 from quadland.geometry import R_BC_DOWNWARD, FloatArray, euler_to_matrix
+from quadland.sim import render as render_module
 from quadland.sim.render import RenderConfig, Renderer
 from quadland.sim.world import World, WorldConfig, yaw_matrix
 
@@ -423,7 +424,7 @@ def test_tilted_checker_matches_a_supersampled_reference(
     assert np.abs(local_error).max() < 5.0  # one mipmap level for the whole view: 12
 
 
-def test_ground_hidden_under_a_marker_is_skipped_without_changing_the_image(
+def test_ground_hidden_under_a_marker_and_the_rim_are_skipped_without_changing_the_image(
     files: dict[str, str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     world = World(
@@ -437,12 +438,15 @@ def test_ground_hidden_under_a_marker_is_skipped_without_changing_the_image(
     ground_view = renderer._view(renderer._ground, np.eye(3), np.zeros(3), pose)
     marker_view = renderer._view(renderer._markers[0], *world.marker_pose(0, 0.0), pose)
     assert ground_view is not None and marker_view is not None
-    hidden = renderer._tiles_covered_by([marker_view])
-    assert 0 < len(hidden) < len(renderer._tiles)
+    holes = renderer._ground_holes([marker_view])
+    hidden_columns = sum(right - left for spans in holes.values() for left, right in spans)
+    assert 0 < hidden_columns < len(holes) * camera.width
     # Fill the work buffer differently before each render: a hole would show it.
     renderer._geometry[:] = 255
     with_skipping = renderer.render_ideal([pose], 0.0)
-    monkeypatch.setattr(renderer, "_tiles_covered_by", lambda layers: set())
+    monkeypatch.setattr(renderer, "_ground_holes", lambda layers: {})
+    # ... and the marker drawn in its whole bounding box, the lens' rim included.
+    monkeypatch.setattr(render_module, "_cut_to_bands", lambda box, bands: [box])
     renderer._geometry[:] = 0
     assert np.array_equal(renderer.render_ideal([pose], 0.0), with_skipping)
 

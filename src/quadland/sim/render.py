@@ -4,15 +4,15 @@ For each plane (the ground z = 0, the platform's top, each marker) and each
 output pixel, the pixel's ray (undistorted once per camera with
 :meth:`CameraModel.pixel_rays`, so the lens is exact) is carried by the
 plane's homography to a texel (its rows as ``cv2.addWeighted`` over the rays'
-x and y planes, then ``cv2.divide``), and the
-texture is sampled there (``cv2.remap``) from the mipmap level that matches
-the pixel's footprint, so a far or tilted view does not alias: no
-intermediate pinhole image, no second interpolation. Planes are drawn back
-to front (ground, ground markers, platform, platform markers). A bounded
-plane is drawn only inside the bounding box of its image, with sub-pixel,
+x and y planes, then ``cv2.divide``), and the texture is sampled there
+(``cv2.remap``) from the mipmap level that matches the pixel's footprint, so
+a far or tilted view does not alias: no intermediate pinhole image, no
+second interpolation. Planes are drawn back to front (ground, ground
+markers, platform, platform markers). A bounded plane is drawn only inside
+the bounding box of its image, less the lens' rim, with sub-pixel,
 anti-aliased edges. The endless ground is drawn in tiles of the frame that
-skip most of the lens' rim and any tile an opaque plane hides; each tile
-has its own mipmap level (the mean log2 of the longer pixel side's
+skip most of the lens' rim, less the column spans of each tile row that an
+opaque plane hides; each tile has its own mipmap level (the mean log2 of the longer pixel side's
 footprint, the coarsest level if the tile reaches the horizon), so a tilted
 view is sharp near and smooth far, with a step in sharpness where
 neighbouring tiles differ by a level. Rays that miss a plane (beyond its
@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import itertools
 import logging
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -58,6 +58,9 @@ CameraPose = tuple[ArrayLike, ArrayLike]
 #: The ground is drawn in tiles (rows × columns of the frame), each with its own mipmap
 #: level and clipped to the lens' valid disc; a row's neighbours of equal level merge.
 _TILE_ROWS, _TILE_COLS = 4, 3
+#: Column slices per tile row that test where an opaque plane hides the ground, so the
+#: ground is not drawn there.
+_COVER_CELLS = 12
 #: Sample pixels per side of the grid that picks a tile's, or a bounded plane's, level.
 _TILE_SAMPLES = 3
 _LEVEL_GRID = 9
@@ -195,13 +198,14 @@ class Renderer:
             [rays, np.ones((*valid.shape, 1)), ray_steps.reshape(*valid.shape, 4)], axis=2
         )
         self._fold_radius, _ = camera.fold_radius
-        self._tiles = _tiles_covering(valid)
+        self._tiles = _tiles_covering(valid, _TILE_ROWS, _TILE_COLS)
         self._tile_samples = _RaySamples.concatenate(
             [self._grid_samples(box, _TILE_SAMPLES) for box in self._tiles.values()]
         )
-        self._tile_outlines = np.stack(
-            [_box_outline_rays(camera, box) for box in self._tiles.values()]
-        )
+        self._band_boxes = _band_boxes(self._tiles)
+        self._cells = _tiles_covering(valid, _TILE_ROWS, _COVER_CELLS)
+        self._cell_boxes = np.array(list(self._cells.values()))
+        self._cell_corners = _enclosing_rectangles(rays, valid, self._cells.values())
         self._ground = _Surface.of(world.ground, bounded=False)
         self._markers = tuple(_Surface.of(marker.texture, bounded=True) for marker in world.markers)
         self._platform = (
@@ -290,7 +294,7 @@ class Renderer:
             ]
         visible = [layer for layer in layers if layer is not None]
         if ground is not None:
-            self._draw(image, ground, hidden_tiles=self._tiles_covered_by(visible))
+            self._draw(image, ground, holes=self._ground_holes(visible))
         for layer in visible:
             self._draw(image, layer)
         return image
@@ -318,48 +322,52 @@ class Renderer:
         box = self._image_box(surface, ray_from_plane)
         return None if box is None else _PlaneView(surface, ray_from_plane, plane_from_ray, box)
 
-    def _tiles_covered_by(self, layers: Sequence[_PlaneView]) -> set[tuple[int, int]]:
-        """Ground tiles whose valid pixels all see one of these (opaque) bounded planes.
+    def _ground_holes(self, layers: Sequence[_PlaneView]) -> dict[int, list[tuple[int, int]]]:
+        """Per tile row, the column spans [left, right) (px) whose valid pixels all see one
+        of these (opaque) bounded planes: the ground need not be drawn there.
 
-        A tile is covered when its outline's rays (clipped to the lens' valid disc) all
-        meet the plane in front of the camera at least two texels inside its edges: the
-        plane's image is convex, so then the whole tile is.
+        A cell (a column slice of a tile row) is hidden when the corners of a rectangle
+        enclosing its valid pixels' rays all meet the plane in front of the camera at least
+        two texels inside its edges: the rays that do form a convex set, so then all of the
+        cell's rays do.
         """
-        covered: set[tuple[int, int]] = set()
+        hidden = np.zeros(len(self._cell_boxes), dtype=bool)
         for layer in layers:
             assert layer.box is not None
             top, bottom, left, right = layer.box
-            candidates = [
-                index
-                for index, (tile_top, tile_bottom, tile_left, tile_right) in enumerate(
-                    self._tiles.values()
-                )
-                if top <= tile_top
-                and tile_bottom <= bottom
-                and left <= tile_left
-                and tile_right <= right
-            ]
-            if not candidates:
+            boxes = self._cell_boxes
+            candidates = np.flatnonzero(
+                (top <= boxes[:, 0]) & (boxes[:, 1] <= bottom)
+                & (left <= boxes[:, 2]) & (boxes[:, 3] <= right)
+            )  # fmt: skip
+            if not len(candidates):
                 continue
-            mapped = self._tile_outlines[candidates] @ layer.plane_from_ray.T
+            mapped = self._cell_corners[candidates] @ layer.plane_from_ray.T
             w = mapped[..., 2]
             half = 0.5 * np.array([layer.surface.texture.width_m, layer.surface.texture.height_m])
             inner = half - 2.0 * np.array(layer.surface.texture.metres_per_pixel)
             inside = (w > 0) & np.all(
                 np.abs(mapped[..., :2]) <= inner * np.maximum(w, 0.0)[..., None], axis=-1
             )
-            keys = list(self._tiles)
-            covered.update(
-                keys[index]
-                for index, all_in in zip(candidates, inside.all(axis=1), strict=True)
-                if all_in
-            )
-        return covered
+            hidden[candidates[inside.all(axis=1)]] = True
+        holes: dict[int, list[tuple[int, int]]] = {}
+        for (row, _), (_, _, left, right), is_hidden in zip(
+            self._cells, self._cell_boxes, hidden, strict=True
+        ):
+            if not is_hidden:
+                continue
+            spans = holes.setdefault(row, [])
+            if spans and spans[-1][1] == left:
+                spans[-1] = (spans[-1][0], right)
+            else:
+                spans.append((left, right))
+        return holes
 
     def _draw(
-        self, image: Image, view: _PlaneView, hidden_tiles: set[tuple[int, int]] | None = None
+        self, image: Image, view: _PlaneView, holes: dict[int, list[tuple[int, int]]] | None = None
     ) -> None:
-        """Draw a plane into ``image``, in place; the ground skips ``hidden_tiles``."""
+        """Draw a plane into ``image``, in place; the ground leaves out its ``holes`` (column
+        spans per tile row, see :meth:`_ground_holes`)."""
         surface = view.surface
         texel_from_ray = surface.texel_from_plane @ view.plane_from_ray
         # Third row · (x, y, 1) = 1 / Z_C: positive where the ray meets the plane in front.
@@ -367,7 +375,7 @@ class Renderer:
             np.all(self._ray_hull @ texel_from_ray[2, :2] + texel_from_ray[2, 2] > 0)
         )
         border = cv2.BORDER_TRANSPARENT if surface.bounded else cv2.BORDER_REFLECT_101
-        boxes = self._boxes_and_levels(view, texel_from_ray, hidden_tiles or set())
+        boxes = self._boxes_and_levels(view, texel_from_ray, holes or {})
         for box, level in boxes:
             top, bottom, left, right = box
             window = (slice(top, bottom), slice(left, right))
@@ -396,36 +404,36 @@ class Renderer:
                 target[behind] = self.config.sky_gray
 
     def _boxes_and_levels(
-        self, view: _PlaneView, texel_from_ray: FloatArray, hidden_tiles: set[tuple[int, int]]
+        self, view: _PlaneView, texel_from_ray: FloatArray, holes: dict[int, list[tuple[int, int]]]
     ) -> list[tuple[tuple[int, int, int, int], int]]:
         """The image boxes to draw a plane in, each with its mipmap level.
 
-        A bounded plane: its image's bounding box (none if out of view). The ground: the
-        tiles but the hidden ones, neighbours in a row with the same level merged.
+        A bounded plane: its image's bounding box cut to each tile row's valid pixels, at
+        one level (none if out of view). The ground: the tiles, neighbours in a row with
+        the same level merged, less the row's ``holes``.
         """
         surface = view.surface
         if view.box is not None:
             box = view.box
             samples = self._grid_samples(box, _LEVEL_GRID)
             (level,) = self._mipmap_levels(surface, texel_from_ray, samples, 1)
-            return [(box, level)]
+            return [(piece, level) for piece in _cut_to_bands(box, self._band_boxes)]
         levels = self._mipmap_levels(surface, texel_from_ray, self._tile_samples, len(self._tiles))
-        merged: list[tuple[tuple[int, int, int, int], int]] = []
-        previous_row = -1
-        for ((row, column), (top, bottom, left, right)), level in zip(
+        merged: list[tuple[int, tuple[int, int, int, int], int]] = []
+        for ((row, _), (top, bottom, left, right)), level in zip(
             self._tiles.items(), levels, strict=True
         ):
-            if (row, column) in hidden_tiles:
-                previous_row = -1  # no merging across a hidden tile
-                continue
-            if merged and row == previous_row and merged[-1][1] == level:
-                (last_top, last_bottom, last_left, _), _ = merged[-1]
+            if merged and merged[-1][0] == row and merged[-1][2] == level:
+                _, (last_top, last_bottom, last_left, _), _ = merged[-1]
                 box = (min(top, last_top), max(bottom, last_bottom), last_left, right)
-                merged[-1] = (box, level)
+                merged[-1] = (row, box, level)
             else:
-                merged.append(((top, bottom, left, right), level))
-            previous_row = row
-        return merged
+                merged.append((row, (top, bottom, left, right), level))
+        return [
+            ((top, bottom, left, right), level)
+            for row, (top, bottom, span_left, span_right), level in merged
+            for left, right in _subtract_spans(span_left, span_right, holes.get(row, ()))
+        ]
 
     def _full_box(self) -> tuple[int, int, int, int]:
         return 0, self.camera.height, 0, self.camera.width
@@ -573,30 +581,30 @@ def _rectangle_outline(x0: float, y0: float, x1: float, y1: float) -> FloatArray
     )
 
 
-def _box_outline_rays(camera: CameraModel, box: tuple[int, int, int, int]) -> FloatArray:
-    """Homogeneous rays (n, 3) of pixels along a box's edges, those beyond the lens' valid
-    disc pulled radially onto its edge: the outline of the box's valid part."""
-    top, bottom, left, right = box
-    pixels = _rectangle_outline(left, top, right - 1, bottom - 1)
-    _, fold_distorted = camera.fold_radius
-    if np.isfinite(fold_distorted):
-        offset = (pixels - (camera.cx, camera.cy)) / (camera.fx, camera.fy)
-        radius = np.hypot(offset[:, 0], offset[:, 1])
-        pull = np.minimum(1.0, 0.999 * fold_distorted / np.maximum(radius, 1e-12))
-        pixels = (camera.cx, camera.cy) + offset * pull[:, None] * (camera.fx, camera.fy)
-    rays = camera.undistort_points(pixels)
-    return np.column_stack([rays, np.ones(len(rays))])
+def _enclosing_rectangles(
+    rays: NDArray[np.float32],
+    valid: NDArray[np.bool_],
+    boxes: Iterable[tuple[int, int, int, int]],
+) -> FloatArray:
+    """Per box, the corners of the smallest rectangle enclosing its valid pixels' rays,
+    as homogeneous rays (x, y, 1): (boxes, 4, 3)."""
+    corners = []
+    for top, bottom, left, right in boxes:
+        inside = rays[top:bottom, left:right][valid[top:bottom, left:right]]
+        corners.append(cv2.boxPoints(cv2.minAreaRect(inside.reshape(-1, 1, 2))))
+    corners_xy = np.array(corners, dtype=float)
+    return np.concatenate([corners_xy, np.ones((*corners_xy.shape[:2], 1))], axis=2)
 
 
 def _tiles_covering(
-    valid: NDArray[np.bool_],
+    valid: NDArray[np.bool_], tile_rows: int, tile_cols: int
 ) -> dict[tuple[int, int], tuple[int, int, int, int]]:
-    """Tiles (row, column) → box (top, bottom, left, right) of the frame's tile grid, each
-    shrunk to the valid pixels in it; tiles without any are left out. The endless ground
-    is drawn in these, not on the lens' rim."""
+    """Tiles (row, column) → box (top, bottom, left, right) of a ``tile_rows`` ×
+    ``tile_cols`` grid over the frame, each shrunk to the valid pixels in it; tiles without
+    any are left out, so nothing is drawn on the lens' rim. Row-major order."""
     rows, cols = valid.shape
-    row_edges = np.linspace(0, rows, _TILE_ROWS + 1).astype(int)
-    col_edges = np.linspace(0, cols, _TILE_COLS + 1).astype(int)
+    row_edges = np.linspace(0, rows, tile_rows + 1).astype(int)
+    col_edges = np.linspace(0, cols, tile_cols + 1).astype(int)
     tiles = {}
     for i, (top, bottom) in enumerate(itertools.pairwise(row_edges)):
         for j, (left, right) in enumerate(itertools.pairwise(col_edges)):
@@ -611,6 +619,57 @@ def _tiles_covering(
                     int(left + used_cols[-1] + 1),
                 )
     return tiles
+
+
+def _band_boxes(
+    tiles: dict[tuple[int, int], tuple[int, int, int, int]],
+) -> list[tuple[int, int, int, int]]:
+    """Per tile row, top to bottom, the bounding box of its tiles: where its valid pixels are."""
+    bands: dict[int, tuple[int, int, int, int]] = {}
+    for (row, _), (top, bottom, left, right) in tiles.items():
+        if row in bands:
+            band_top, band_bottom, band_left, band_right = bands[row]
+            top, bottom = min(top, band_top), max(bottom, band_bottom)
+            left, right = min(left, band_left), max(right, band_right)
+        bands[row] = (top, bottom, left, right)
+    return [bands[row] for row in sorted(bands)]
+
+
+def _cut_to_bands(
+    box: tuple[int, int, int, int], bands: Sequence[tuple[int, int, int, int]]
+) -> list[tuple[int, int, int, int]]:
+    """A box's parts inside each band (top to bottom), vertical neighbours of equal columns
+    merged: the box less the lens' rim, in few pieces."""
+    top, bottom, left, right = box
+    pieces: list[tuple[int, int, int, int]] = []
+    for band_top, band_bottom, band_left, band_right in bands:
+        piece = (
+            max(top, band_top), min(bottom, band_bottom),
+            max(left, band_left), min(right, band_right),
+        )  # fmt: skip
+        if piece[0] >= piece[1] or piece[2] >= piece[3]:
+            continue
+        if pieces and pieces[-1][1] == piece[0] and pieces[-1][2:] == piece[2:]:
+            pieces[-1] = (pieces[-1][0], *piece[1:])
+        else:
+            pieces.append(piece)
+    return pieces
+
+
+def _subtract_spans(
+    left: int, right: int, holes: Sequence[tuple[int, int]]
+) -> list[tuple[int, int]]:
+    """The column span [left, right) less the sorted, disjoint spans ``holes``."""
+    pieces = []
+    for hole_left, hole_right in holes:
+        if hole_right <= left or hole_left >= right:
+            continue
+        if hole_left > left:
+            pieces.append((left, hole_left))
+        left = max(left, hole_right)
+    if left < right:
+        pieces.append((left, right))
+    return pieces
 
 
 def _hull_points(points: FloatArray) -> FloatArray:
