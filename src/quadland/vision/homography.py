@@ -34,6 +34,7 @@ the Generator passed in.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -162,10 +163,12 @@ def decompose(
     """
     gauge = np.asarray(homography_gauge, dtype=float)
     eigenvalues, eigenvectors = np.linalg.eigh(gauge + gauge.T)
-    derotated = gauge - 0.5 * eigenvalues[1] * np.eye(3)
+    derotated = gauge.copy()
+    derotated.flat[::4] -= 0.5 * eigenvalues[1]  # the diagonal
     _, _, rows_v = np.linalg.svd(derotated)
     normal = rows_v[0]
-    mean_point = np.asarray(points, dtype=float).reshape(-1, 2).mean(axis=0)
+    xy = np.asarray(points, dtype=float).reshape(-1, 2)
+    mean_point = xy.sum(axis=0) / len(xy)
     if normal[:2] @ mean_point + normal[2] < 0.0:
         normal = -normal
     return derotated, -(derotated @ normal), normal, eigenvectors[:, 1]
@@ -178,9 +181,8 @@ def _velocity_jacobian(normal: FloatArray, middle_eigenvector: FloatArray) -> Fl
     dγ₂ = 2 eᵢ eⱼ (e the middle eigenvector), and H̄ dn = 0 for rank one,
     so ∂(v/d)_a/∂h_ij = −δ_ai n_j + eᵢ eⱼ n_a.
     """
-    jacobian = np.outer(normal, np.outer(middle_eigenvector, middle_eigenvector).ravel())
-    for row in range(3):
-        jacobian[row, 3 * row : 3 * row + 3] -= normal
+    jacobian = normal[:, None] * (middle_eigenvector[:, None] * middle_eigenvector).reshape(1, 9)
+    jacobian.reshape(3, 3, 3)[[0, 1, 2], [0, 1, 2]] -= normal  # the −δ_ai n_j
     return jacobian[:, :_SOLVED_ENTRIES]
 
 
@@ -215,20 +217,24 @@ class _Problem:
         rotation = rotation_flow_matrix(points)
         derotated = flow + rotation @ angular_velocity
         rows = _point_design(points)
-        weighted = np.matmul(weights, np.concatenate([rows, rotation], axis=2))
+        weighted = np.matmul(weights, np.concatenate([rows, rotation], axis=2)).reshape(
+            2 * len(points), -1
+        )
         return cls(
             points,
             derotated,
             rows,
-            weighted[:, :, :_SOLVED_ENTRIES].reshape(-1, _SOLVED_ENTRIES),
+            weighted[:, :_SOLVED_ENTRIES],
             np.matmul(weights, derotated[:, :, None]).reshape(-1),
-            weighted[:, :, _SOLVED_ENTRIES:].reshape(-1, 3),
+            weighted[:, _SOLVED_ENTRIES:],
         )
 
     def squared_residuals(self, entries: FloatArray) -> FloatArray:
         """Squared weighted flow residual of every point under every hypothesis (K, 8): (K, N)."""
-        residuals = self.target[:, None] - self.design @ entries.T
-        return np.sum(residuals.reshape(len(self.points), 2, -1) ** 2, axis=1).T
+        squared = ((self.target[:, None] - self.design @ entries.T) ** 2).reshape(
+            len(self.points), 2, -1
+        )
+        return (squared[:, 0] + squared[:, 1]).T
 
     def rows(self, inliers: NDArray[np.bool_]) -> NDArray[np.bool_]:
         """Row mask of the system for a point mask."""
@@ -331,20 +337,20 @@ def _fit(
     if solved is None:
         return NoEstimate("degenerate points (collinear or coincident)", total, count)
     entries, left, singular, rows_v, residuals = solved
-    degrees_of_freedom = residuals.size - _SOLVED_ENTRIES
-    variance = float(residuals @ residuals) / degrees_of_freedom if degrees_of_freedom > 0 else 0.0
+    sum_squares, degrees_of_freedom = float(residuals @ residuals), residuals.size - _SOLVED_ENTRIES
+    variance = sum_squares / degrees_of_freedom if degrees_of_freedom > 0 else 0.0
     variance = max(variance, flow_sigma_floor**2)
-    entries_covariance = (rows_v.T / singular**2) @ rows_v * variance
     derotated, velocity, normal, middle = decompose(
         _homography_from_entries(entries), problem.points[inliers]
     )
-    jacobian = _velocity_jacobian(normal, middle)
-    covariance = jacobian @ entries_covariance @ jacobian.T
+    # ∂(v/d)/∂(weighted target): the entries are V S⁻¹ Uᵀ target, their
+    # covariance V S⁻² Vᵀ times the variance.
+    gain = _velocity_jacobian(normal, middle) @ (rows_v.T / singular)
+    covariance = variance * (gain @ gain.T)
     if angular_velocity_sigma > 0.0:
-        rotation = problem.rotation_design[problem.rows(inliers)]
-        sensitivity = jacobian @ rows_v.T @ ((left.T @ rotation) / singular[:, None])
+        sensitivity = gain @ (left.T @ problem.rotation_design[problem.rows(inliers)])
         covariance = covariance + angular_velocity_sigma**2 * sensitivity @ sensitivity.T
-    if not (np.all(np.isfinite(velocity)) and np.all(np.isfinite(covariance))):
+    if not (np.isfinite(velocity).all() and np.isfinite(covariance).all()):
         return NoEstimate("numerical failure in the homography solve", total, count)
     return HomographyEstimate(
         homography=derotated,
@@ -352,7 +358,7 @@ def _fit(
         normal=normal,
         covariance=0.5 * (covariance + covariance.T),
         inliers=inliers.copy(),
-        residual_rms=float(np.sqrt(np.mean(residuals**2) * 2.0)),
+        residual_rms=math.sqrt(sum_squares / residuals.size * 2.0),
     )
 
 
@@ -443,11 +449,11 @@ def ransac_continuous_homography(
     squared = problem.squared_residuals(entries)
     cost = np.minimum(squared, threshold**2).sum(axis=1)
     cost[~well_posed] = np.inf
-    if not np.any(np.isfinite(cost)):
+    if not np.isfinite(cost).any():
         return NoEstimate("degenerate points (collinear or coincident)", count)
     inliers = squared[int(np.argmin(cost))] < threshold**2
     # The least-squares solution on `inliers`, once known (the prior's when they agree).
-    solved = guess if guess is not None and np.array_equal(inliers, prior) else None
+    solved = guess if guess is not None and (inliers == prior).all() else None
     for _ in range(_REFINEMENTS):
         if np.count_nonzero(inliers) < required:
             break
@@ -455,7 +461,7 @@ def ransac_continuous_homography(
         if solved is None:
             break
         refined = problem.squared_residuals(solved[0][None])[0] < threshold**2
-        if np.array_equal(refined, inliers):
+        if (refined == inliers).all():
             break
         inliers, solved = refined, None
     found = int(np.count_nonzero(inliers))
