@@ -67,6 +67,61 @@ def test_constant_acceleration_follows_p0_v0t_at2():
     np.testing.assert_allclose(ekf.state[3:6], v0 + acceleration * t, atol=1e-8)
 
 
+def _increment(x, dt: float, force, roll: float, pitch: float, yaw: float, gravity: float):
+    """The discrete motion model's step x(t + dt) − x(t): a = R_WB(ψ + δψ)(f − b) − g e_z
+    held over dt moves p and v only."""
+    rotation = euler_to_matrix(roll, pitch, yaw + x[YAW_OFFSET])
+    acceleration = rotation @ (force - x[6:9]) - np.array([0.0, 0.0, gravity])
+    step = np.zeros_like(x)
+    step[:3] = x[3:6] * dt + 0.5 * acceleration * dt**2
+    step[3:6] = acceleration * dt
+    return step
+
+
+def test_covariance_propagates_with_the_transitions_jacobian():
+    """P ← F P Fᵀ + Q with F the numerical Jacobian of the motion model (tilted, accelerating,
+    every state coupled) and Q the integrated white specific-force and random-walk noise."""
+    config = EkfConfig(
+        unknown_position_std=0.5,
+        initial_velocity_std=0.3,
+        initial_accel_bias_std=0.2,
+        initial_yaw_offset_std=0.3,
+    )
+    ekf = Ekf(config)
+    rng = np.random.default_rng(7)
+    t = 0.0
+    for step in range(4):
+        force = np.array([3.0, -2.0, 9.0]) + rng.normal(0.0, 0.5, 3)
+        roll, pitch, yaw = rng.uniform(-0.4, 0.4, 3)
+        x0, P0 = ekf.state, ekf.covariance
+        dt = 0.002 * (1.0 + rng.uniform(-0.5, 0.5)) if step else 0.0
+        t += dt
+        ekf.predict(ImuSample(t, np.zeros(3), force), Attitude(t, roll, pitch, yaw))
+        if not step:  # the first sample only opens the history
+            continue
+        model = (dt, force, roll, pitch, yaw, config.gravity)
+        expected_x = x0 + _increment(x0, *model)
+        eps = 1e-6  # central differences of the step alone (F = I + ∂step/∂x)
+        jacobian = np.eye(x0.size) + np.column_stack(
+            [
+                (_increment(x0 + eps * e, *model) - _increment(x0 - eps * e, *model)) / (2 * eps)
+                for e in np.eye(x0.size)
+            ]
+        )
+        q = config.accel_noise_density**2
+        noise = np.zeros((10, 10))
+        for axis in range(3):
+            noise[axis, axis] = q * dt**3 / 3.0
+            noise[axis, axis + 3] = noise[axis + 3, axis] = q * dt**2 / 2.0
+            noise[axis + 3, axis + 3] = q * dt
+            noise[axis + 6, axis + 6] = config.accel_bias_random_walk**2 * dt
+        noise[YAW_OFFSET, YAW_OFFSET] = config.yaw_offset_random_walk**2 * dt
+        np.testing.assert_allclose(ekf.state, expected_x, rtol=1e-12, atol=1e-15)
+        expected_P = jacobian @ P0 @ jacobian.T + noise
+        scale = np.sqrt(np.outer(np.diag(expected_P), np.diag(expected_P)))
+        np.testing.assert_allclose(ekf.covariance / scale, expected_P / scale, atol=1e-9)
+
+
 def _gauss_markov_factor(interval: float, time_constant: float) -> float:
     """Long-run variance of the sum of a first-order error sampled Δt apart, per sample
     and per σ²: (1 + ρ)/(1 − ρ), ρ = exp(−Δt/τ)."""

@@ -11,7 +11,7 @@ def filled(capacity: int, samples: int) -> StateHistory[str, int]:
     history: StateHistory[str, int] = StateHistory(capacity, 2)
     history.set_base(0.0, np.zeros(2), np.eye(2), -1)
     for k in range(samples):
-        index = history.append(0.1 * (k + 1), np.zeros(3), (0.0, 0.0, 0.0))
+        index = history.append(0.1 * (k + 1), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         history.store(index, np.full(2, float(k)), np.eye(2) * k, k)
     return history
 

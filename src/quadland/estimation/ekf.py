@@ -54,7 +54,7 @@ from scipy.stats import chi2
 
 from quadland.errors import InputDataError
 from quadland.estimation.config import EkfConfig
-from quadland.estimation.history import StateHistory
+from quadland.estimation.history import StateHistory, Vector3
 from quadland.estimation.models import (
     BIAS,
     POSITION,
@@ -64,6 +64,7 @@ from quadland.estimation.models import (
     body_velocity_model,
     landmark_model,
     range_model,
+    rotation_zyx,
     rotation_zyx_into,
     velocity_over_height_model,
 )
@@ -179,9 +180,6 @@ class Ekf:
         self._pending: list[MeasurementRecord] = []
         self._counts: Counter[str] = Counter()
         # Preallocated work arrays of the prediction.
-        self._rotation = np.empty((3, 3))
-        self._force = np.empty(3)
-        self._world_force = np.empty(3)
         self._F = np.eye(STATE_DIM)
         self._Q = np.zeros((STATE_DIM, STATE_DIM))
         self._q_dt = math.nan
@@ -257,22 +255,21 @@ class Ekf:
         Raises :class:`EstimationInputError` for non-finite values or a time
         not after the previous sample's; the state is then unchanged.
         """
-        accel = _checked_imu(imu, attitude, self._t)
-        attitude_input = (attitude.roll, attitude.pitch, attitude.yaw)
+        t, accel, attitude_input = _checked_imu(imu, attitude, self._t)
         history = self._history
         first = history.count == 0
         if first:
-            history.set_base(imu.t, self._x, self._P, self._flags)
-        index = history.append(imu.t, accel, attitude_input)
-        due = bisect.bisect_right(self._pending, imu.t, key=_record_time)
+            history.set_base(t, self._x, self._P, self._flags)
+        index = history.append(t, accel, attitude_input)
+        due = bisect.bisect_right(self._pending, t, key=_record_time)
         for record in self._pending[:due]:
-            if first and record.t < imu.t:
+            if first and record.t < t:
                 self._decide(record, "stale")
             else:
                 history.measurements[index % history.capacity].append(record)
         del self._pending[:due]
         self._run_interval(index)
-        self._t = imu.t
+        self._t = t
         self._input_attitude = attitude_input
 
     def update(self, measurement: Measurement) -> MeasurementRecord:
@@ -348,40 +345,52 @@ class Ekf:
         history.store(index, self._x, self._P, self._flags)
 
     # ------------------------------------------------------------- prediction
-    def _propagate(
-        self, dt: float, accel: FloatArray, roll: float, pitch: float, yaw: float
-    ) -> None:
+    def _propagate(self, dt: float, accel: Vector3, roll: float, pitch: float, yaw: float) -> None:
+        """Propagate x and P by dt, s, with the specific force ``accel`` in {B}, m/s², and
+        the autopilot attitude, rad (constant over dt).
+
+        The 3-vector arithmetic runs on Python floats (numpy's per-call overhead
+        exceeds the work at this size); F is identity but for the entries set here.
+        """
         x, P, F = self._x, self._P, self._F
-        rotation = rotation_zyx_into(self._rotation, roll, pitch, yaw + x[YAW_OFFSET])
-        np.subtract(accel, x[BIAS], out=self._force)
-        world_force = np.dot(rotation, self._force, out=self._world_force)
-        half_dt2 = 0.5 * dt * dt
-        acceleration = world_force.copy()
-        acceleration[2] -= self.config.gravity
-        x[POSITION] += x[VELOCITY] * dt + acceleration * half_dt2
-        x[VELOCITY] += acceleration * dt
+        px, py, pz, vx, vy, vz, bx, by, bz, yaw_offset = x.tolist()
+        rotation = rotation_zyx(roll, pitch, yaw + yaw_offset)
+        fx, fy, fz = accel[0] - bx, accel[1] - by, accel[2] - bz
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation
+        wx = r00 * fx + r01 * fy + r02 * fz
+        wy = r10 * fx + r11 * fy + r12 * fz
+        wz = r20 * fx + r21 * fy + r22 * fz
+        az = wz - self.config.gravity
+        h = 0.5 * dt * dt
+        x[:6] = (
+            px + (vx * dt + wx * h),
+            py + (vy * dt + wy * h),
+            pz + (vz * dt + az * h),
+            vx + wx * dt,
+            vy + wy * dt,
+            vz + az * dt,
+        )
         F[0, 3] = F[1, 4] = F[2, 5] = dt
-        np.multiply(rotation, -half_dt2, out=F[POSITION, BIAS])
-        np.multiply(rotation, -dt, out=F[VELOCITY, BIAS])
-        F[0, YAW_OFFSET] = -half_dt2 * world_force[1]
-        F[1, YAW_OFFSET] = half_dt2 * world_force[0]
-        F[3, YAW_OFFSET] = -dt * world_force[1]
-        F[4, YAW_OFFSET] = dt * world_force[0]
+        F[0, 6], F[0, 7], F[0, 8], F[0, 9] = -h * r00, -h * r01, -h * r02, -h * wy
+        F[1, 6], F[1, 7], F[1, 8], F[1, 9] = -h * r10, -h * r11, -h * r12, h * wx
+        F[2, 6], F[2, 7], F[2, 8] = -h * r20, -h * r21, -h * r22
+        F[3, 6], F[3, 7], F[3, 8], F[3, 9] = -dt * r00, -dt * r01, -dt * r02, -dt * wy
+        F[4, 6], F[4, 7], F[4, 8], F[4, 9] = -dt * r10, -dt * r11, -dt * r12, dt * wx
+        F[5, 6], F[5, 7], F[5, 8] = -dt * r20, -dt * r21, -dt * r22
         if dt != self._q_dt:
             self._set_process_noise(dt)
         np.dot(F, P, out=self._work)
         np.dot(self._work, F.T, out=P)
-        P += self._Q
+        np.add(P, self._Q, out=P)
 
     def _set_process_noise(self, dt: float) -> None:
         """Q of white specific-force noise (exact for constant R), bias and yaw random walks."""
         cfg, Q = self.config, self._Q
         q_accel = cfg.accel_noise_density**2
-        for axis in range(3):
-            Q[axis, axis] = q_accel * dt**3 / 3.0
-            Q[axis, axis + 3] = Q[axis + 3, axis] = q_accel * dt**2 / 2.0
-            Q[axis + 3, axis + 3] = q_accel * dt
-            Q[axis + 6, axis + 6] = cfg.accel_bias_random_walk**2 * dt
+        Q[0, 0] = Q[1, 1] = Q[2, 2] = q_accel * dt**3 / 3.0
+        Q[0, 3] = Q[1, 4] = Q[2, 5] = Q[3, 0] = Q[4, 1] = Q[5, 2] = q_accel * dt**2 / 2.0
+        Q[3, 3] = Q[4, 4] = Q[5, 5] = q_accel * dt
+        Q[6, 6] = Q[7, 7] = Q[8, 8] = cfg.accel_bias_random_walk**2 * dt
         Q[YAW_OFFSET, YAW_OFFSET] = cfg.yaw_offset_random_walk**2 * dt
         self._q_dt = dt
 
@@ -589,7 +598,7 @@ def _checked_array(value: object, shape: tuple[int, ...], what: str) -> FloatArr
     array = np.asarray(value, dtype=float)
     if array.shape != shape:
         raise EstimationInputError(f"{what}: expected shape {shape}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not all(map(math.isfinite, array.ravel().tolist())):
         raise EstimationInputError(f"{what}: contains NaN or inf; the input was refused")
     return array
 
@@ -605,7 +614,10 @@ def _checked_covariance(value: object, size: int, what: str) -> FloatArray:
     return covariance
 
 
-def _checked_imu(imu: ImuSample, attitude: Attitude, previous_t: float) -> FloatArray:
+def _checked_imu(
+    imu: ImuSample, attitude: Attitude, previous_t: float
+) -> tuple[float, Vector3, Vector3]:
+    """(t, s; specific force in {B}, m/s²; roll, pitch, yaw, rad) of a usable IMU input."""
     t = _checked_time(imu.t, "IMU sample")
     if t <= previous_t:
         raise EstimationInputError(
@@ -613,12 +625,13 @@ def _checked_imu(imu: ImuSample, attitude: Attitude, previous_t: float) -> Float
             "feed IMU samples in time order"
         )
     accel = _checked_array(imu.accel, (3,), f"IMU sample at t={t:.6f} s: accel")
-    angles = (attitude.roll, attitude.pitch, attitude.yaw)
-    if not all(math.isfinite(angle) for angle in angles):
+    angles = (float(attitude.roll), float(attitude.pitch), float(attitude.yaw))
+    if not all(map(math.isfinite, angles)):
         raise EstimationInputError(
             f"attitude at t={attitude.t} s: roll/pitch/yaw {angles} not finite; input refused"
         )
-    return accel
+    ax, ay, az = accel.tolist()
+    return t, (ax, ay, az), angles
 
 
 def _white_equivalent(time_constant: float, interval: float) -> float:

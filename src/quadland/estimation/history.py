@@ -9,12 +9,14 @@ The slot that is overwritten when the buffer is full becomes the *base*:
 the posterior just before the oldest interval, from which a replay starts.
 
 Slots are addressed by their logical index k (0 for the first sample ever),
-stored at k mod capacity; all arrays are allocated once.
+stored at k mod capacity; all arrays are allocated once. Times and inputs
+are kept as Python floats: the filter reads them on every propagation.
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 from typing import Generic, TypeVar
 
 import numpy as np
@@ -23,6 +25,7 @@ from quadland.geometry import FloatArray
 
 RecordT = TypeVar("RecordT")
 FlagsT = TypeVar("FlagsT")
+Vector3 = tuple[float, float, float]
 
 
 class StateHistory(Generic[RecordT, FlagsT]):
@@ -30,9 +33,10 @@ class StateHistory(Generic[RecordT, FlagsT]):
 
     def __init__(self, capacity: int, state_dim: int) -> None:
         self.capacity = capacity
-        self.times = np.empty(capacity)
-        self.accel = np.empty((capacity, 3))
-        self.attitude = np.empty((capacity, 3))
+        self.times: list[float] = [math.nan] * capacity
+        #: Specific force in {B}, m/s², and autopilot (roll, pitch, yaw), rad, per slot.
+        self.accel: list[Vector3] = [(math.nan,) * 3] * capacity
+        self.attitude: list[Vector3] = [(math.nan,) * 3] * capacity
         self.states = np.empty((capacity, state_dim))
         self.covariances = np.empty((capacity, state_dim, state_dim))
         self.flags: list[FlagsT | None] = [None] * capacity
@@ -53,17 +57,17 @@ class StateHistory(Generic[RecordT, FlagsT]):
     ) -> None:
         """The state the first interval starts from (at the first IMU sample's time)."""
         self.base_time = time
-        np.copyto(self.base_state, state)
-        np.copyto(self.base_covariance, covariance)
+        self.base_state[...] = state
+        self.base_covariance[...] = covariance
         self.base_flags = flags
 
-    def append(self, time: float, accel: FloatArray, attitude: tuple[float, float, float]) -> int:
+    def append(self, time: float, accel: Vector3, attitude: Vector3) -> int:
         """Open interval ``count`` ending at ``time`` with its input; returns its logical index."""
         slot = self.count % self.capacity
         if self.count >= self.capacity:
-            self.base_time = float(self.times[slot])
-            np.copyto(self.base_state, self.states[slot])
-            np.copyto(self.base_covariance, self.covariances[slot])
+            self.base_time = self.times[slot]
+            self.base_state[...] = self.states[slot]
+            self.base_covariance[...] = self.covariances[slot]
             self.base_flags = self.flags[slot]
         self.times[slot] = time
         self.accel[slot] = accel
@@ -75,18 +79,18 @@ class StateHistory(Generic[RecordT, FlagsT]):
     def store(self, index: int, state: FloatArray, covariance: FloatArray, flags: FlagsT) -> None:
         """Record the posterior at the end of interval ``index``."""
         slot = index % self.capacity
-        np.copyto(self.states[slot], state)
-        np.copyto(self.covariances[slot], covariance)
+        self.states[slot] = state
+        self.covariances[slot] = covariance
         self.flags[slot] = flags
 
     def start_time(self, index: int) -> float:
         """Time interval ``index`` starts at (the previous sample's time, or the base's)."""
         if index == self.oldest:
             return self.base_time
-        return float(self.times[(index - 1) % self.capacity])
+        return self.times[(index - 1) % self.capacity]
 
     def end_time(self, index: int) -> float:
-        return float(self.times[index % self.capacity])
+        return self.times[index % self.capacity]
 
     def find_interval(self, time: float) -> int | None:
         """The interval (start, end] holding ``time``; None when it is older than the history.

@@ -25,8 +25,11 @@ BIAS = slice(6, 9)
 YAW_OFFSET = 9
 
 
-def rotation_zyx_into(out: FloatArray, roll: float, pitch: float, yaw: float) -> FloatArray:
-    """Write R = Rz(yaw) Ry(pitch) Rx(roll) (body → world, rad) into ``out`` (3×3).
+Rows = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+def rotation_zyx(roll: float, pitch: float, yaw: float) -> Rows:
+    """The rows of R = Rz(yaw) Ry(pitch) Rx(roll) (body → world, rad), as Python floats.
 
     The same matrix as :func:`quadland.geometry.euler_to_matrix`, without
     scipy's per-call overhead: the filter evaluates it on every IMU sample.
@@ -34,15 +37,16 @@ def rotation_zyx_into(out: FloatArray, roll: float, pitch: float, yaw: float) ->
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
-    out[0, 0] = cy * cp
-    out[0, 1] = cy * sp * sr - sy * cr
-    out[0, 2] = cy * sp * cr + sy * sr
-    out[1, 0] = sy * cp
-    out[1, 1] = sy * sp * sr + cy * cr
-    out[1, 2] = sy * sp * cr - cy * sr
-    out[2, 0] = -sp
-    out[2, 1] = cp * sr
-    out[2, 2] = cp * cr
+    return (
+        (cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+        (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+        (-sp, cp * sr, cp * cr),
+    )
+
+
+def rotation_zyx_into(out: FloatArray, roll: float, pitch: float, yaw: float) -> FloatArray:
+    """Write :func:`rotation_zyx` (body → world, rad) into ``out`` (3×3); returns ``out``."""
+    out[...] = rotation_zyx(roll, pitch, yaw)
     return out
 
 
