@@ -376,14 +376,13 @@ class Renderer:
         )
         border = cv2.BORDER_TRANSPARENT if surface.bounded else cv2.BORDER_REFLECT_101
         boxes = self._boxes_and_levels(view, texel_from_ray, holes or {})
-        for box, level in boxes:
-            top, bottom, left, right = box
+        # Texel = (row 0 · ray, row 1 · ray) / (row 2 · ray), ray = (x, y, 1); at level k
+        # texel coordinates are divided by 2^k.
+        (a, b, c), (d, e, f), (g, h, i) = texel_from_ray.tolist()
+        for (top, bottom, left, right), level in boxes:
             window = (slice(top, bottom), slice(left, right))
             ray_x, ray_y = self._ray_x[window], self._ray_y[window]
-            # Texel = (row 0 · ray, row 1 · ray) / (row 2 · ray), ray = (x, y, 1); at level k
-            # texel coordinates are divided by 2^k.
             scale = 0.5**level
-            (a, b, c), (d, e, f), (g, h, i) = texel_from_ray
             w = cv2.addWeighted(ray_x, g, ray_y, h, i, dst=self._inverse_depth[window])
             map_x = cv2.addWeighted(
                 ray_x, a * scale, ray_y, b * scale, c * scale, dst=self._map_x[window]
