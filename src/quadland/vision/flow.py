@@ -29,7 +29,7 @@ from pydantic import Field, model_validator
 from quadland.camera import CameraModel
 from quadland.config import StrictModel
 from quadland.errors import InputDataError
-from quadland.geometry import FloatArray
+from quadland.geometry import FloatArray, skew
 from quadland.messages import FlowVelocity
 from quadland.vision.homography import (
     HomographyEstimate,
@@ -440,8 +440,11 @@ def patch_mosaic(
     are copied, not resampled, so Lucas–Kanade inside a patch sees the image.
     """
     side = 2 * radius + 1
-    windows = np.lib.stride_tricks.sliding_window_view(padded, (side, side))
-    return np.ascontiguousarray(windows[centres[:, 1], centres[:, 0]].reshape(-1, side))
+    image = np.ascontiguousarray(padded)
+    rows, columns = image.shape[0] - side + 1, image.shape[1] - side + 1
+    # A view of every window, as sliding_window_view gives but without its checks.
+    windows = np.ndarray((rows, columns, side, side), image.dtype, image, 0, 2 * image.strides)
+    return windows[centres[:, 1], centres[:, 0]].reshape(-1, side)
 
 
 def lens_jacobian(camera: CameraModel, points: ArrayLike) -> FloatArray:
@@ -567,7 +570,7 @@ class FlowEstimator:
             residual_weights=lens_jacobian(self.camera, points),
             flow_sigma_floor=self.config.flow_noise_floor_px / interval,
             angular_velocity_sigma=self.config.gyro_noise_std_radps,
-            prior_inliers=np.isin(tracks.ids, self._plane_ids),
+            prior_inliers=np.isin(tracks.ids, self._plane_ids, assume_unique=True, kind="sort"),
         )
         if isinstance(solution, NoEstimate):
             logger.debug("flow at t=%.3f s: no estimate, %s", t, solution.reason)
@@ -607,7 +610,7 @@ class FlowEstimator:
         covariance = rotation @ solution.covariance @ rotation.T
         velocity: FloatArray | None = None
         if camera_height is not None and math.isfinite(camera_height) and camera_height > 0:
-            lever = np.cross(gyro, self.camera.translation_body_camera)
+            lever = skew(gyro) @ self.camera.translation_body_camera
             velocity = camera_height * over_height - lever
             covariance = covariance * camera_height**2
         over_height, velocity = self._lowpass(interval, over_height, velocity)
