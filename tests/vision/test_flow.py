@@ -27,6 +27,7 @@ from quadland.vision.flow import (
     FlowEstimator,
     camera_height_above_ground,
     lens_jacobian,
+    patch_mosaic,
 )
 from quadland.vision.homography import NoEstimate
 
@@ -368,6 +369,27 @@ def test_lens_jacobian_matches_finite_differences() -> None:
             - camera.normalized_to_pixels(camera.distort_normalized(points - offset))
         ) / (2 * step)
         np.testing.assert_allclose(lens_jacobian(camera, points)[:, :, axis], numeric, atol=1e-5)
+
+
+@pytest.mark.parametrize("contiguous", [True, False])
+def test_patch_mosaic_stacks_the_image_squares_about_the_centres(contiguous: bool) -> None:
+    rng = np.random.default_rng(21)
+    radius, side = 4, 9
+    image = rng.integers(0, 256, (40, 60), dtype=np.uint8)
+    padded = cv2.copyMakeBorder(image, radius, radius, radius, radius, cv2.BORDER_REPLICATE)
+    if not contiguous:  # the same pixels, one column in two of a wider array
+        wide = np.zeros((padded.shape[0], 2 * padded.shape[1]), np.uint8)
+        wide[:, ::2] = padded
+        padded = wide[:, ::2]
+    # Corners and edges of the image, and random pixels inside.
+    centres = np.vstack([[[0, 0], [59, 39], [0, 39], [59, 0]], rng.integers(0, (60, 40), (6, 2))])
+    mosaic = patch_mosaic(padded, centres, radius)
+    assert mosaic.shape == (len(centres) * side, side)
+    for k, (column, row) in enumerate(centres):
+        # The square of the padded image whose centre is pixel (column, row) of the image.
+        expected = padded[row : row + side, column : column + side]
+        np.testing.assert_array_equal(mosaic[k * side : (k + 1) * side], expected)
+    np.testing.assert_array_equal(mosaic[radius::side, radius], image[centres[:, 1], centres[:, 0]])
 
 
 def test_features_stay_spread_while_the_view_zooms_out() -> None:
