@@ -53,9 +53,13 @@ def test_default_demo_lands_on_the_pad() -> None:
     visited = [target for _, _, target, _, _ in result.transitions]
     assert visited == ["take_off", "hover", "go_to_point", "hover", "soft_land", "rest"]
     assert result.stats.fixes_accepted > 100
-    # Perception runs on the frames due for the detector or flow (10 Hz of a 30 Hz camera).
+    # Perception runs on the frames due for the detector or flow (10 Hz of a 30 Hz camera),
+    # from take-off to touchdown: at rest on the pad it pauses.
     rate = scenario.source.pipeline.landmark_rate_hz
-    assert len(result.stats.perception_ms) == pytest.approx(rate * scenario.duration_s, rel=0.05)
+    took_off, touched_down = (t for t, _, target, _, _ in result.transitions
+                              if target in ("take_off", "rest"))  # fmt: skip
+    airborne_s = touched_down - took_off
+    assert len(result.stats.perception_ms) == pytest.approx(rate * airborne_s, rel=0.05)
     assert np.median(result.stats.perception_ms) > 0.0
     # Resting on the pad after touchdown (the last 4 s), the estimate stays put.
     final = log.estimates[-1]

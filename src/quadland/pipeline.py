@@ -269,6 +269,10 @@ class Pipeline:
         self.stats.frames += 1
         if self.recorder is not None:
             self.recorder.on_frame(frame)
+        if self.supervisor.state is FlightState.REST:
+            # On the ground the camera sees a few centimetres of ground or of the pad: nothing
+            # to perceive, and the zero-velocity update holds the filter (_hold_still_at_rest).
+            return
         start = time.perf_counter()
         measurements: list[Measurement] = []
         perceived = False
