@@ -351,11 +351,9 @@ class Renderer:
             )
             hidden[candidates[inside.all(axis=1)]] = True
         holes: dict[int, list[tuple[int, int]]] = {}
-        for (row, _), (_, _, left, right), is_hidden in zip(
-            self._cells, self._cell_boxes, hidden, strict=True
-        ):
-            if not is_hidden:
-                continue
+        keys = list(self._cells)
+        for index in np.flatnonzero(hidden).tolist():
+            row, left, right = keys[index][0], *self._cell_boxes[index, 2:].tolist()
             spans = holes.setdefault(row, [])
             if spans and spans[-1][1] == left:
                 spans[-1] = (spans[-1][0], right)
@@ -482,9 +480,9 @@ class Renderer:
         w = np.where(keep, mapped[:, 2], 1.0)
         texels = mapped[:, :2] / w[:, None]
         # ∂texel/∂ray of a homography M at texel t is (M[:2, :2] − t ⊗ M[2, :2]) / w.
-        along = samples.steps @ texel_from_ray[:2, :2].T
-        along -= texels[:, None, :] * (samples.steps @ texel_from_ray[2, :2])[:, :, None]
-        squared = (along**2).sum(axis=2).max(axis=1)
+        rows_along = samples.steps @ texel_from_ray[:, :2].T
+        along = rows_along[..., :2] - texels[:, None, :] * rows_along[..., 2:]
+        squared = np.einsum("nsk,nsk->ns", along, along).max(axis=1)
         log2_footprint = np.where(keep, 0.5 * np.log2(np.where(keep, squared, 1.0) / w**2), 0.0)
         sums = log2_footprint.reshape(groups, -1).sum(axis=1)
         counts = keep.reshape(groups, -1).sum(axis=1)
