@@ -60,10 +60,10 @@ def matrix_to_euler(rotation: ArrayLike) -> tuple[float, float, float]:
     runs in the simulator's and controllers' inner loops, where a scipy
     Rotation costs a hundred times more. Pitch is clipped to ±π/2.
     """
-    r = np.asarray(rotation, dtype=float)
-    pitch = math.asin(max(-1.0, min(1.0, -float(r[2, 0]))))
-    roll = math.atan2(float(r[2, 1]), float(r[2, 2]))
-    yaw = math.atan2(float(r[1, 0]), float(r[0, 0]))
+    (r00, _, _), (r10, _, _), (r20, r21, r22) = np.asarray(rotation, dtype=float).tolist()
+    pitch = math.asin(max(-1.0, min(1.0, -r20)))
+    roll = math.atan2(r21, r22)
+    yaw = math.atan2(r10, r00)
     return roll, pitch, yaw
 
 

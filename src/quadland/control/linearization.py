@@ -11,7 +11,7 @@ vertical first.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,11 +20,13 @@ from quadland.control.config import VehicleLimits
 from quadland.geometry import FloatArray, clamp, euler_to_matrix
 
 
-@dataclass(frozen=True)
-class LinearizedCommand:
+class LinearizedCommand(NamedTuple):
     """Roll and pitch (rad), collective thrust (N), and the world acceleration
     (m/s²) they actually produce, which differs from the request on the axes
-    where a limit was hit (``limited_axes``, bool per x, y, z)."""
+    where a limit was hit (``limited_axes``, bool per x, y, z).
+
+    A named tuple, made once per control step (cheaper than a frozen dataclass).
+    """
 
     roll: float
     pitch: float
@@ -42,16 +44,11 @@ def acceleration_from_attitude_thrust(
     return thrust_direction * thrust / mass - np.array([0.0, 0.0, gravity])
 
 
-def limit_acceleration(acceleration: ArrayLike, vehicle: VehicleLimits) -> FloatArray:
-    """The nearest acceleration (m/s², {W}) the vehicle can produce within its limits.
-
-    a_z + g is clipped to [min_vertical_acceleration, max_thrust/m]; then the
-    horizontal part is scaled so that the tilt stays below max_tilt and the
-    thrust below max_thrust.
-    """
-    requested = np.asarray(acceleration, dtype=float).reshape(3)
+def _limited_components(
+    ax: float, ay: float, az: float, vehicle: VehicleLimits
+) -> tuple[float, float, float]:
+    """:func:`limit_acceleration` on three floats (m/s², {W}), for the per-step callers."""
     max_specific_thrust = vehicle.max_thrust_n / vehicle.mass_kg
-    ax, ay, az = (float(component) for component in requested)
     vertical = clamp(
         az + vehicle.gravity_mps2, vehicle.min_vertical_acceleration_mps2, max_specific_thrust
     )
@@ -62,7 +59,18 @@ def limit_acceleration(acceleration: ArrayLike, vehicle: VehicleLimits) -> Float
     norm = math.hypot(ax, ay)
     if norm > horizontal_limit:
         ax, ay = ax * (horizontal_limit / norm), ay * (horizontal_limit / norm)
-    return np.array([ax, ay, vertical - vehicle.gravity_mps2])
+    return ax, ay, vertical - vehicle.gravity_mps2
+
+
+def limit_acceleration(acceleration: ArrayLike, vehicle: VehicleLimits) -> FloatArray:
+    """The nearest acceleration (m/s², {W}) the vehicle can produce within its limits.
+
+    a_z + g is clipped to [min_vertical_acceleration, max_thrust/m]; then the
+    horizontal part is scaled so that the tilt stays below max_tilt and the
+    thrust below max_thrust.
+    """
+    ax, ay, az = np.asarray(acceleration, dtype=float).reshape(3).tolist()
+    return np.array(_limited_components(ax, ay, az, vehicle))
 
 
 def attitude_thrust_for_acceleration(
@@ -74,17 +82,18 @@ def attitude_thrust_for_acceleration(
     φ* = atan(cosθ* (a_x sinψ − a_y cosψ) / (a_z + g)),
     T* = m (a_z + g) / (cosθ* cosφ*), after :func:`limit_acceleration`.
     """
-    requested = np.asarray(acceleration, dtype=float).reshape(3)
-    achieved = limit_acceleration(requested, vehicle)
-    vertical = achieved[2] + vehicle.gravity_mps2
+    # Plain floats: this runs at every control step, where numpy's per-call cost dominates.
+    rx, ry, rz = np.asarray(acceleration, dtype=float).reshape(3).tolist()
+    ax, ay, az = _limited_components(rx, ry, rz, vehicle)
+    vertical = az + vehicle.gravity_mps2
     cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
-    pitch = math.atan2(achieved[0] * cos_yaw + achieved[1] * sin_yaw, vertical)
-    roll = math.atan(math.cos(pitch) * (achieved[0] * sin_yaw - achieved[1] * cos_yaw) / vertical)
+    pitch = math.atan2(ax * cos_yaw + ay * sin_yaw, vertical)
+    roll = math.atan(math.cos(pitch) * (ax * sin_yaw - ay * cos_yaw) / vertical)
     thrust = vehicle.mass_kg * vertical / (math.cos(pitch) * math.cos(roll))
     return LinearizedCommand(
         roll=roll,
         pitch=pitch,
         thrust=min(thrust, vehicle.max_thrust_n),
-        achieved_acceleration=achieved,
-        limited_axes=np.abs(achieved - requested) > 1e-9,
+        achieved_acceleration=np.array((ax, ay, az)),
+        limited_axes=np.array((abs(ax - rx) > 1e-9, abs(ay - ry) > 1e-9, abs(az - rz) > 1e-9)),
     )

@@ -11,15 +11,18 @@ direction the error pushes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from quadland.control.config import PidGains
 from quadland.geometry import clamp
 
 
-@dataclass(frozen=True)
-class PidTerms:
-    """The three terms and the clipped output of one update (output units)."""
+class PidTerms(NamedTuple):
+    """The three terms and the clipped output of one update (output units).
+
+    A named tuple: immutable like a frozen dataclass at a fifth of its
+    construction cost (three are made per control step).
+    """
 
     proportional: float
     integral: float

@@ -12,6 +12,7 @@ holds its integral on the next step (anti-windup beyond the PID's own clip).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,7 +43,8 @@ def virtual_target(position: ArrayLike, goal: ArrayLike, max_error: float) -> Fl
     """The point at most ``max_error`` (m) from ``position`` on the way to ``goal`` (m, {W})."""
     position = np.asarray(position, dtype=float)
     error = np.asarray(goal, dtype=float) - position
-    length = float(np.linalg.norm(error))
+    # ‖e‖ as np.linalg.norm computes it (a dot product), without its per-call checks.
+    length = math.sqrt(error.dot(error))
     if length > max_error:
         error = error * (max_error / length)
     return position + error
@@ -65,7 +67,7 @@ class PositionController:
             PidController(config.y),
             PidController(config.z),
         )
-        self._axis_limited = np.zeros(3, dtype=bool)
+        self._axis_limited = [False, False, False]
         #: Thrust of the latest command, N (hover thrust before the first one).
         self.last_thrust = vehicle.hover_thrust_n
 
@@ -73,7 +75,7 @@ class PositionController:
         """Forget integrals and saturation (call before a take-off)."""
         for axis in self.axes:
             axis.reset()
-        self._axis_limited[:] = False
+        self._axis_limited = [False, False, False]
         self.last_thrust = self.vehicle.hover_thrust_n
 
     def command(
@@ -82,24 +84,27 @@ class PositionController:
         """The command at time t (s), dt (s) after the previous one, that drives the
         estimated state to the set-point."""
         position = np.asarray(estimate.position, dtype=float)
-        velocity = np.asarray(estimate.velocity, dtype=float)
-        target = virtual_target(position, setpoint.position, self.config.max_position_error_m)
-        acceleration = np.array(
-            [
-                axis.update(
-                    setpoint=target[i],
-                    measurement=position[i],
-                    measurement_rate=velocity[i],
-                    dt=dt,
-                    setpoint_rate=float(setpoint.velocity[i]),
-                    hold_integral=bool(self._axis_limited[i]),
-                ).output
-                for i, axis in enumerate(self.axes)
-            ]
-        )
+        # The PIDs on plain floats (numpy scalars make every operation dearer).
+        target = virtual_target(
+            position, setpoint.position, self.config.max_position_error_m
+        ).tolist()
+        measured = position.tolist()
+        measured_rate = np.asarray(estimate.velocity, dtype=float).tolist()
+        setpoint_rate = np.asarray(setpoint.velocity, dtype=float).tolist()
+        acceleration = [
+            axis.update(
+                setpoint=target[i],
+                measurement=measured[i],
+                measurement_rate=measured_rate[i],
+                dt=dt,
+                setpoint_rate=setpoint_rate[i],
+                hold_integral=self._axis_limited[i],
+            ).output
+            for i, axis in enumerate(self.axes)
+        ]
         yaw = estimate.attitude.yaw
         linearized = attitude_thrust_for_acceleration(acceleration, yaw, self.vehicle)
-        self._axis_limited = linearized.limited_axes
+        self._axis_limited = linearized.limited_axes.tolist()
         self.last_thrust = linearized.thrust
         return AttitudeThrustCommand(
             t=t,

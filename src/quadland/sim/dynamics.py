@@ -196,7 +196,11 @@ class Quadrotor:
         "_bad_command_logged",
         "_coefficients",
         "_coefficients_dt",
+        "_command",
+        "_command_limited",
         "_contact",
+        "_foot_spread",
+        "_ground_effect",
         "_inverse_mass",
         "_max_torque",
         "_omega",
@@ -234,6 +238,12 @@ class Quadrotor:
         ):
             raise ValueError(f"initial rotation must be a 3×3 rotation matrix, got {rotation}")
         self._max_torque = self.config.max_torque
+        # Per-step constants: a/√2 of the feet (m) and the ground-effect model's parameters.
+        self._foot_spread = self.config.arm_length * math.sqrt(0.5)
+        self._ground_effect = (self.config.rotor_radius, self.config.ground_effect_max_gain)
+        # The latest command and its sanitised values (a command is held over many steps).
+        self._command: AttitudeThrustCommand | None = None
+        self._command_limited = (0.0, 0.0, 0.0, self.config.min_thrust)
         self._rotation: tuple[float, ...] = _orthonormalised(tuple(rotation.ravel().tolist()))
         self._omega: Vector3 = (0.0, 0.0, 0.0)
         self._coefficients_dt = -1.0
@@ -294,12 +304,9 @@ class Quadrotor:
         self, rotation: tuple[float, ...], ax: float, ay: float, az: float, height: float
     ) -> Vector3:
         """Thrust plus drag in {W}, N, for air-relative velocity (ax, ay, az) in {W}."""
-        cfg = self.config
         r11, r12, r13, r21, r22, r23, r31, r32, r33 = rotation
-        kx, ky, kz = cfg.drag_coefficients
-        thrust = self._thrust * ground_effect_gain(
-            height, cfg.rotor_radius, cfg.ground_effect_max_gain
-        )
+        kx, ky, kz = self.config.drag_coefficients
+        thrust = self._thrust * ground_effect_gain(height, *self._ground_effect)
         # Drag in {B}: −k ⊙ (R^T v_air); the thrust adds along z_B.
         dx = -kx * (r11 * ax + r21 * ay + r31 * az)
         dy = -ky * (r12 * ax + r22 * ay + r32 * az)
@@ -351,9 +358,8 @@ class Quadrotor:
         −h·r33 − (a/√2)(|r31| + |r32|). Upside down (r33 < 0) the frame is taken
         as symmetric, so no orientation puts any part through the floor.
         """
-        cfg = self.config
-        r31, r32, r33 = rotation[6], rotation[7], rotation[8]
-        return cfg.leg_height * abs(r33) + cfg.arm_length * math.sqrt(0.5) * (abs(r31) + abs(r32))
+        _, _, _, _, _, _, r31, r32, r33 = rotation
+        return self.config.leg_height * abs(r33) + self._foot_spread * (abs(r31) + abs(r32))
 
     def specific_force_body(self) -> FloatArray:
         """Specific force (acceleration minus gravity) in {B} over the last step, m/s².
@@ -367,14 +373,16 @@ class Quadrotor:
 
         ``acceleration`` is the mean acceleration over the last step.
         """
+        # Positional (t, position, velocity, acceleration, rotation, angular_velocity,
+        # on_ground): keywords cost a third of the construction, once per physics step.
         return GroundTruth(
-            t=self.t if t is None else t,
-            position=np.array(self._position),
-            velocity=np.array(self._velocity),
-            acceleration=np.array(self._acceleration),
-            rotation=np.array(self._rotation).reshape(3, 3),
-            angular_velocity=np.array(self._omega),
-            on_ground=self._contact,
+            self.t if t is None else t,
+            np.array(self._position),
+            np.array(self._velocity),
+            np.array(self._acceleration),
+            np.array(self._rotation).reshape(3, 3),
+            np.array(self._omega),
+            self._contact,
         )
 
     # ------------------------------------------------------------------- step
@@ -422,7 +430,10 @@ class Quadrotor:
             self._coefficients = _attitude_step_coefficients(cfg, dt)
             self._coefficients_dt = dt
         rate_from_error, rate_from_rate, yaw_decay, motor_decay = self._coefficients
-        roll_cmd, pitch_cmd, yaw_rate_cmd, thrust_cmd = self._sanitised(command)
+        if command is not self._command:  # commands are frozen and held over many steps
+            self._command = command
+            self._command_limited = self._sanitised(command)
+        roll_cmd, pitch_cmd, yaw_rate_cmd, thrust_cmd = self._command_limited
         if self._contact:
             roll_cmd = pitch_cmd = yaw_rate_cmd = 0.0
 

@@ -107,9 +107,10 @@ class Imu:
     """Gyro, accelerometer, attitude output and (optional) range sensor of a vehicle."""
 
     __slots__ = (
+        "_accel_errors",
         "_attitude_error",
         "_bias",
-        "_errors",
+        "_gyro_errors",
         "_next_range_t",
         "_next_row",
         "_rng",
@@ -121,7 +122,8 @@ class Imu:
         self._rng = rng
         # Bias state after the last drawn sample: gyro (rad/s) then accel (m/s²) in {B}.
         self._bias = np.array([*self.config.gyro_initial_bias, *self.config.accel_initial_bias])
-        self._errors = np.empty((0, 6))
+        # Errors of the drawn samples, one row per sample: gyro (rad/s), accel (m/s²).
+        self._gyro_errors = self._accel_errors = np.empty((0, 3))
         self._next_row = 0
         self._next_range_t: float | None = None
         cfg = self.config
@@ -142,7 +144,8 @@ class Imu:
         normals = self._rng.standard_normal((2, _ERROR_BLOCK, 6))
         biases = self._bias + np.cumsum(normals[0] * walk_std, axis=0)
         self._bias = biases[-1].copy()
-        self._errors = biases + normals[1] * white_std
+        errors = biases + normals[1] * white_std
+        self._gyro_errors, self._accel_errors = errors[:, :3], errors[:, 3:]
         self._next_row = 0
 
     def sample(self, truth: GroundTruth, specific_force_body: FloatArray, t: float) -> ImuSample:
@@ -150,33 +153,27 @@ class Imu:
 
         ``specific_force_body`` is the true specific force in {B}, m/s².
         """
-        if self._next_row >= len(self._errors):
+        if self._next_row >= len(self._gyro_errors):
             self._draw_errors()
-        error = self._errors[self._next_row]
-        self._next_row += 1
-        return ImuSample(
-            t=t,
-            gyro=truth.angular_velocity + error[:3],
-            accel=specific_force_body + error[3:],
+        row = self._next_row
+        self._next_row = row + 1
+        return ImuSample(  # (t, gyro, accel): positional, once per sample
+            t,
+            truth.angular_velocity + self._gyro_errors[row],
+            specific_force_body + self._accel_errors[row],
         )
 
     def attitude(self, truth: GroundTruth, t: float) -> Attitude:
         """The autopilot's attitude estimate at time t (s): roll, pitch, yaw in rad."""
-        rotation = truth.rotation
-        roll, pitch, yaw = euler_from_elements(
-            float(rotation[0, 0]),
-            float(rotation[1, 0]),
-            float(rotation[2, 0]),
-            float(rotation[2, 1]),
-            float(rotation[2, 2]),
-        )
+        (r11, _, _), (r21, _, _), (r31, r32, r33) = truth.rotation.tolist()
+        roll, pitch, yaw = euler_from_elements(r11, r21, r31, r32, r33)
         noise_roll, noise_pitch, noise_yaw = self._attitude_error.value(t)
         bias_roll, bias_pitch, bias_yaw = self.config.attitude_bias
-        return Attitude(
-            t=t,
-            roll=roll + bias_roll + noise_roll,
-            pitch=pitch + bias_pitch + noise_pitch,
-            yaw=float(wrap_angle(yaw + bias_yaw + noise_yaw)),
+        return Attitude(  # (t, roll, pitch, yaw), positional as in sample()
+            t,
+            roll + bias_roll + noise_roll,
+            pitch + bias_pitch + noise_pitch,
+            float(wrap_angle(yaw + bias_yaw + noise_yaw)),
         )
 
     def range(self, truth: GroundTruth, t: float) -> RangeSample | None:

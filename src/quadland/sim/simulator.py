@@ -232,6 +232,9 @@ class Simulator:
             self.vehicle = DynamicVehicle(quadrotor)
             self.pilot = build_pilot(scenario, quadrotor.hover_thrust)
         self._step = 0
+        self._dt = 1.0 / scenario.physics_rate_hz
+        self._total_steps = round(scenario.duration_s * scenario.physics_rate_hz)
+        self._imu_bias_steps = [f for f in scenario.faults if isinstance(f, ImuBiasStep)]
         self._command: AttitudeThrustCommand | None = None
         source = scenario.source
         self._control_period = (
@@ -261,11 +264,11 @@ class Simulator:
     @property
     def dt(self) -> float:
         """Physics step, s."""
-        return 1.0 / self.scenario.physics_rate_hz
+        return self._dt
 
     @property
     def total_steps(self) -> int:
-        return round(self.scenario.duration_s * self.scenario.physics_rate_hz)
+        return self._total_steps
 
     @property
     def time(self) -> float:
@@ -274,7 +277,7 @@ class Simulator:
 
     @property
     def finished(self) -> bool:
-        return self._step > self.total_steps
+        return self._step > self._total_steps
 
     def set_command(self, command: AttitudeThrustCommand) -> None:
         """Command the vehicle from outside (a pipeline); replaces the scenario's pilot."""
@@ -283,7 +286,7 @@ class Simulator:
 
     def step(self, sink: SimulationSink | None = None) -> GroundTruth:
         """Advance one physics step, sending what it produces to ``sink``; returns the truth."""
-        t = self._step * self.dt
+        t = self._step * self._dt
         truth = self.vehicle.ground_truth(t)
         if sink is not None:
             sink.on_truth(truth)
@@ -296,8 +299,8 @@ class Simulator:
             self._sample_imu(truth, t, sink)
         if self.renderer is not None:
             self._expose(truth, t, sink)
-        if self._step < self.total_steps:
-            self.vehicle.step(self._command, self.dt)
+        if self._step < self._total_steps:
+            self.vehicle.step(self._command, self._dt)
         self._step += 1
         return truth
 
@@ -324,8 +327,8 @@ class Simulator:
 
     def _sample_imu(self, truth: GroundTruth, t: float, sink: SimulationSink | None) -> None:
         sample = self.imu.sample(truth, self.vehicle.specific_force_body(t), t)
-        for fault in self.scenario.faults:
-            if isinstance(fault, ImuBiasStep) and fault.active(t):
+        for fault in self._imu_bias_steps:
+            if fault.active(t):
                 sample = ImuSample(
                     sample.t,
                     sample.gyro + np.array(fault.gyro_radps),

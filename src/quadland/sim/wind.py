@@ -34,7 +34,17 @@ class GaussMarkovProcess:
     repeated time returns the same value, an earlier one the latest value.
     """
 
-    __slots__ = ("_block", "_next_row", "_rng", "_std", "_t", "_time_constant", "_value")
+    __slots__ = (
+        "_block",
+        "_gains",
+        "_gains_dt",
+        "_next_row",
+        "_rng",
+        "_std",
+        "_t",
+        "_time_constant",
+        "_value",
+    )
 
     def __init__(self, std: Vector3, time_constant: float, rng: np.random.Generator) -> None:
         if time_constant < 0.0 or min(std) < 0.0:
@@ -42,36 +52,37 @@ class GaussMarkovProcess:
         self._std = tuple(float(s) for s in std)
         self._time_constant = float(time_constant)
         self._rng = rng
-        self._block = np.empty((0, 3))
+        # Rows of normal draws as Python lists: indexing a numpy row costs more than the step.
+        self._block: list[list[float]] = []
         self._next_row = 0
         self._t: float | None = None
         self._value: Vector3 = (0.0, 0.0, 0.0)
-
-    def _normals(self) -> tuple[float, float, float]:
-        if self._next_row >= len(self._block):
-            self._block = self._rng.standard_normal((_DRAW_BLOCK, 3))
-            self._next_row = 0
-        n0, n1, n2 = self._block[self._next_row].tolist()
-        self._next_row += 1
-        return n0, n1, n2
+        # (decay, spread·σ per axis) of the latest time step, and that step, s.
+        self._gains = (0.0, 0.0, 0.0, 0.0)
+        self._gains_dt = math.nan
 
     def value(self, t: float) -> Vector3:
         """The process at time t (s), as three floats."""
         if self._t is not None and t <= self._t:
             return self._value
-        n0, n1, n2 = self._normals()
+        if self._next_row >= len(self._block):
+            self._block = self._rng.standard_normal((_DRAW_BLOCK, 3)).tolist()
+            self._next_row = 0
+        n0, n1, n2 = self._block[self._next_row]
+        self._next_row += 1
         s0, s1, s2 = self._std
         if self._t is None or self._time_constant == 0.0:
             self._value = (s0 * n0, s1 * n1, s2 * n2)
         else:
-            decay = math.exp(-(t - self._t) / self._time_constant)
-            spread = math.sqrt(1.0 - decay * decay)
+            step = t - self._t
+            if step != self._gains_dt:  # a fixed query rate computes these once
+                decay = math.exp(-step / self._time_constant)
+                spread = math.sqrt(1.0 - decay * decay)
+                self._gains = (decay, spread * s0, spread * s1, spread * s2)
+                self._gains_dt = step
+            decay, g0, g1, g2 = self._gains
             x0, x1, x2 = self._value
-            self._value = (
-                decay * x0 + spread * s0 * n0,
-                decay * x1 + spread * s1 * n1,
-                decay * x2 + spread * s2 * n2,
-            )
+            self._value = (decay * x0 + g0 * n0, decay * x1 + g1 * n1, decay * x2 + g2 * n2)
         self._t = t
         return self._value
 
