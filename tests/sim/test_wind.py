@@ -53,6 +53,22 @@ def test_statistics_do_not_depend_on_the_query_times() -> None:
     assert corr_far == pytest.approx(np.mean(np.exp(-gaps[far] / 0.5)), abs=0.05)
 
 
+def test_each_query_is_the_exact_one_step_update_for_its_own_gap() -> None:
+    """x' = e^(−Δ/τ) x + σ √(1 − e^(−2Δ/τ)) n with the Generator's normals in order, for
+    gaps that change, repeat and change back (the gains of one gap must not leak into another)."""
+    std, tau = (0.8, 0.5, 0.2), 1.5
+    process = GaussMarkovProcess(std, tau, np.random.default_rng(9))
+    normals = np.random.default_rng(9).standard_normal((1024, 3))
+    gaps = [0.25, 0.25, 0.5, 0.5, 0.25, 2.0, 0.25]  # binary fractions: exact time differences
+    times = np.cumsum([0.0, *gaps])
+    expected = np.asarray(std) * normals[0]
+    np.testing.assert_array_equal(process.value(times[0]), expected)
+    for k, (t, gap) in enumerate(zip(times[1:], gaps, strict=True), start=1):
+        decay = math.exp(-gap / tau)
+        expected = decay * expected + math.sqrt(1.0 - decay**2) * np.asarray(std) * normals[k]
+        np.testing.assert_allclose(process.value(t), expected, rtol=1e-12, atol=1e-15)
+
+
 def test_same_seed_gives_the_same_gusts() -> None:
     config = WindConfig(gust_std=0.7, gust_time_constant=1.0)
     winds = [Wind(config, np.random.default_rng(seed)) for seed in (3, 3, 4)]

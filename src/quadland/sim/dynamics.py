@@ -497,9 +497,10 @@ class Quadrotor:
         self._omega = (p_new, q_new, r_new)
 
         # R ← R · exp(dt · ω̂_mid) (Rodrigues), ω_mid the mean rate over the step.
-        ax = 0.5 * dt * (p + p_new)
-        ay = 0.5 * dt * (q + q_new)
-        az = 0.5 * dt * (r + r_new)
+        half_dt = 0.5 * dt
+        ax = half_dt * (p + p_new)
+        ay = half_dt * (q + q_new)
+        az = half_dt * (r + r_new)
         angle_sq = ax * ax + ay * ay + az * az
         if angle_sq < _SMALL_ANGLE * _SMALL_ANGLE:
             sin_term = 1.0 - angle_sq / 6.0
@@ -551,17 +552,18 @@ class Quadrotor:
 
         # Vertical: free flight unless a foot ends the step below the floor.
         vz_new = vz + dt * fz_without_floor * im
-        z_new = z + 0.5 * dt * (vz + vz_new)
+        half_dt = 0.5 * dt
+        z_new = z + half_dt * (vz + vz_new)
         feet_depth = self._feet_depth(rotation)
         normal = 0.0
         if z_new < feet_depth:
             # Implicit spring-damper: N = k (depth − z') − c vz', z' = z + dt (vz + vz')/2.
             k = cfg.contact_stiffness
             c = cfg.contact_damping
-            vz_floor = (m * vz + dt * (fz_without_floor + k * (feet_depth - z - 0.5 * dt * vz))) / (
-                m + dt * c + 0.5 * dt * dt * k
+            vz_floor = (m * vz + dt * (fz_without_floor + k * (feet_depth - z - half_dt * vz))) / (
+                m + dt * c + half_dt * dt * k
             )
-            z_floor = z + 0.5 * dt * (vz + vz_floor)
+            z_floor = z + half_dt * (vz + vz_floor)
             normal = k * (feet_depth - z_floor) - c * vz_floor
             if normal > 0.0:
                 vz_new, z_new = vz_floor, z_floor
@@ -586,7 +588,7 @@ class Quadrotor:
                 vx_new *= scale
                 vy_new *= scale
 
-        self._position = (x + 0.5 * dt * (vx + vx_new), y + 0.5 * dt * (vy + vy_new), z_new)
+        self._position = (x + half_dt * (vx + vx_new), y + half_dt * (vy + vy_new), z_new)
         self._velocity = (vx_new, vy_new, vz_new)
         self._contact = normal > 0.0
         ax_w = (vx_new - vx) / dt
