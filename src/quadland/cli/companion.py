@@ -172,7 +172,9 @@ def _run(
         while duration is None or backend.now() - start < duration:
             attitudes.extend(m for m in backend.poll(backend.now() + 0.01)
                              if isinstance(m, Attitude))  # fmt: skip
-            for frame in camera.drain():
+            # A strategy that levels with the IMU waits for this run's first attitude; the
+            # camera keeps its newest frames meanwhile.
+            for frame in camera.drain() if attitudes or not detector.uses_imu else ():
                 summary["frames"] += 1
                 nearest = min(attitudes, key=lambda a: abs(a.t - frame.t), default=None)
                 detection = detector.process(frame.image, frame.t, nearest)
@@ -180,7 +182,7 @@ def _run(
                     summary["fixes"] += 1
                     backend.send_landing_target(detection.fix)
                     summary["sent"] += 1
-            if not camera.alive and not camera.has_frames:
+            if not camera.alive and (not camera.has_frames or not backend.link_alive):
                 summary["camera_error"] = camera.error or "stopped delivering frames"
                 break
             if backend.now() - last_report >= 1.0:

@@ -41,6 +41,9 @@ DEFAULT_STRATEGY: dict[str, str] = {
 class FrameDetector(Protocol):
     """What every strategy's detector offers."""
 
+    #: Whether :meth:`process` needs the IMU attitude (it gives no fix without one).
+    uses_imu: bool
+
     def process(
         self, image: NDArray[np.uint8], t: float, attitude: Attitude | None = None
     ) -> LandmarkDetection: ...
