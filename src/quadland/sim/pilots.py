@@ -7,6 +7,8 @@ thesis validated its controller under motion capture (§6.1).
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 
 from quadland.control.config import default_control_config
@@ -14,6 +16,10 @@ from quadland.control.position import PositionController, Setpoint
 from quadland.geometry import matrix_to_euler
 from quadland.messages import Attitude, AttitudeThrustCommand, GroundTruth, StateEstimate
 from quadland.sim.scenarios import SetpointsSource
+
+#: Covariance of the ground truth fed back as an estimate (position and velocity, m², m²/s²).
+_TRUTH_COVARIANCE = np.eye(6) * 1e-8
+_TRUTH_COVARIANCE.flags.writeable = False
 
 
 def estimate_from_truth(truth: GroundTruth) -> StateEstimate:
@@ -24,7 +30,7 @@ def estimate_from_truth(truth: GroundTruth) -> StateEstimate:
         position=truth.position,
         velocity=truth.velocity,
         attitude=Attitude(truth.t, roll, pitch, yaw),
-        covariance=np.eye(6) * 1e-8,
+        covariance=_TRUTH_COVARIANCE,
         valid=True,
     )
 
@@ -43,7 +49,7 @@ class SetpointPilot:
         self._last_t: float | None = None
 
     def command(self, truth: GroundTruth) -> AttitudeThrustCommand:
-        index = max(int(np.searchsorted(self._times, truth.t, side="right")) - 1, 0)
+        index = max(bisect.bisect_right(self._times, truth.t) - 1, 0)
         dt = 0.0 if self._last_t is None else truth.t - self._last_t
         self._last_t = truth.t
         return self.controller.command(
