@@ -12,10 +12,10 @@ markers, platform, platform markers). A bounded plane is drawn only inside
 the bounding box of its image, less the lens' rim, with sub-pixel,
 anti-aliased edges. The endless ground is drawn in tiles of the frame that
 skip most of the lens' rim, less the column spans of each tile row that an
-opaque plane hides; each tile has its own mipmap level (the mean log2 of the longer pixel side's
-footprint, the coarsest level if the tile reaches the horizon), so a tilted
-view is sharp near and smooth far, with a step in sharpness where
-neighbouring tiles differ by a level. Rays that miss a plane (beyond its
+opaque plane hides; each tile has its own mipmap level (the mean log2 of
+the longer pixel side's footprint, the coarsest level if the tile reaches
+the horizon), so a tilted view is sharp near and smooth far, with a step in
+sharpness where neighbouring tiles differ by a level. Rays that miss a plane (beyond its
 horizon) show the sky; pixels beyond the lens' fold radius
 (:meth:`CameraModel.valid_pixels`) show the lens' dark rim, never a folded
 image.
