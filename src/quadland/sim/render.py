@@ -214,6 +214,9 @@ class Renderer:
             else None
         )
         self._tone = self._tone_curve()
+        # The default tone (gain 1, gamma 1) maps each level to itself: then the light is the
+        # signal, and the frame is one mixed-type add away (a LUT pass less).
+        self._tone_is_identity = bool(np.array_equal(self._tone.ravel(), np.arange(256)))
         self._noise_std = np.sqrt(
             self.config.read_noise_std**2 + self.config.shot_noise_gain * self._tone
         ).astype(np.float32)
@@ -244,7 +247,7 @@ class Renderer:
         """
         geometry = self._render_geometry(camera_poses, t)
         light = cv2.multiply(geometry, self._vignette, dst=self._light, scale=1.0 / 255.0)
-        signal = cv2.LUT(light, self._tone, dst=self._signal)
+        signal = light if self._tone_is_identity else cv2.LUT(light, self._tone, dst=self._signal)
         noise = cv2.LUT(light, self._noise_std, dst=self._noise)
         standard_noise, sign = self._frame_noise(t)
         cv2.multiply(noise, standard_noise, dst=noise, scale=sign)
