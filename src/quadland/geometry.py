@@ -18,6 +18,9 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 FloatArray = NDArray[np.float64]
+#: Three floats (x, y, z or roll, pitch, yaw): for the inner loops, where numpy's
+#: per-call cost exceeds the arithmetic.
+Vector3 = tuple[float, float, float]
 
 #: Default camera-to-body rotation (columns: camera axes in {B}) for a
 #: downward camera with the image top toward the body's front:

@@ -37,7 +37,7 @@ from quadland.control.config import (
 )
 from quadland.estimation.config import EkfConfig, QualityConfig
 from quadland.estimation.ekf import Ekf, Measurement
-from quadland.geometry import FloatArray
+from quadland.geometry import FloatArray, Vector3
 from quadland.messages import (
     Attitude,
     AttitudeThrustCommand,
@@ -56,7 +56,6 @@ from quadland.vision.strategies import make_detector
 
 logger = logging.getLogger(__name__)
 
-Vector3 = tuple[float, float, float]
 
 #: Camera measurements reach the filter 50–80 ms after they were sensed
 #: (exposure, delivery, processing): the original's 0.1 s freshness limit

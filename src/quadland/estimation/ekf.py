@@ -54,7 +54,7 @@ from scipy.stats import chi2
 
 from quadland.errors import InputDataError
 from quadland.estimation.config import EkfConfig
-from quadland.estimation.history import StateHistory, Vector3
+from quadland.estimation.history import StateHistory
 from quadland.estimation.models import (
     BIAS,
     POSITION,
@@ -68,7 +68,7 @@ from quadland.estimation.models import (
     rotation_zyx_into,
     velocity_over_height_model,
 )
-from quadland.geometry import FloatArray, wrap_angle
+from quadland.geometry import FloatArray, Vector3, wrap_angle
 from quadland.messages import (
     Attitude,
     FlowVelocity,

@@ -21,11 +21,10 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
-from quadland.geometry import FloatArray
+from quadland.geometry import FloatArray, Vector3
 
 RecordT = TypeVar("RecordT")
 FlagsT = TypeVar("FlagsT")
-Vector3 = tuple[float, float, float]
 
 
 class StateHistory(Generic[RecordT, FlagsT]):

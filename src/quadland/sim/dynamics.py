@@ -43,9 +43,9 @@ from pydantic import Field, NonNegativeFloat, PositiveFloat, model_validator
 from scipy.linalg import expm
 
 from quadland.config import StrictModel
-from quadland.geometry import FloatArray, clamp, euler_to_matrix
+from quadland.geometry import FloatArray, Vector3, clamp, euler_to_matrix
 from quadland.messages import AttitudeThrustCommand, GroundTruth
-from quadland.sim.wind import Vector3, Wind
+from quadland.sim.wind import Wind
 
 logger = logging.getLogger(__name__)
 

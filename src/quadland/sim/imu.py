@@ -28,10 +28,10 @@ import numpy as np
 from pydantic import NonNegativeFloat, PositiveFloat, model_validator
 
 from quadland.config import StrictModel
-from quadland.geometry import FloatArray, wrap_angle
+from quadland.geometry import FloatArray, Vector3, wrap_angle
 from quadland.messages import Attitude, GroundTruth, ImuSample, RangeSample
 from quadland.sim.dynamics import euler_from_elements
-from quadland.sim.wind import GaussMarkovProcess, Vector3
+from quadland.sim.wind import GaussMarkovProcess
 
 #: IMU samples whose errors are drawn at once.
 _ERROR_BLOCK = 1024

@@ -28,6 +28,7 @@ from pydantic import Field, model_validator
 from quadland.camera import CameraModel, camera_from_profile_or_file
 from quadland.config import StrictModel, load_yaml_model
 from quadland.errors import ConfigError
+from quadland.geometry import Vector3
 from quadland.operator.script import ScriptEntry
 from quadland.pipeline import PipelineConfig
 from quadland.sim.dynamics import VehicleConfig
@@ -36,8 +37,6 @@ from quadland.sim.render import RenderConfig
 from quadland.sim.trajectories import KinematicTrajectory, StaticPose, Table4Trajectory
 from quadland.sim.wind import WindConfig
 from quadland.sim.world import WorldConfig
-
-Vector3 = tuple[float, float, float]
 
 
 class CameraSensorConfig(StrictModel):

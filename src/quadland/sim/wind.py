@@ -17,9 +17,7 @@ import numpy as np
 from pydantic import Field, NonNegativeFloat, field_validator
 
 from quadland.config import StrictModel
-from quadland.geometry import FloatArray
-
-Vector3 = tuple[float, float, float]
+from quadland.geometry import FloatArray, Vector3
 
 #: Normal draws fetched from the Generator at a time (one row per query).
 _DRAW_BLOCK = 1024
